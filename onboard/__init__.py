@@ -1,0 +1,1 @@
+"""SpherePilot onboard autopilot: model, fractional operators, controllers (and, later, I/O)."""
