@@ -2,7 +2,8 @@
 
 Rows are the theta- and phi-equations (row 1 in torque units, i.e. the x-equation scaled by R):
 
-    (M R + I1/R) xdd + m3 R L cos(phi) phidd - m3 R L sin(phi) phid^2 = tau + tau_c + tau_r - R F_drag
+    (M R + I1/R) xdd + m3 R L cos(phi) phidd - m3 R L sin(phi) phid^2
+                                                            = tau + tau_c + tau_r - R F_drag
      m3 L cos(phi) xdd + (m3 L^2 + I2 + I3) phidd + k_g m3 g L sin(phi) = tau + tau_c
 
 with ``k_g`` the gravity factor (1 correct, 2 as printed in eq. 1). Plain floats throughout:
@@ -45,7 +46,7 @@ BYQ_GS = RobotParams()
 
 @dataclass(frozen=True, slots=True)
 class Dynamics:
-    """``qdd = f + g u`` at one state (eq. 10-12): drift ``f`` and input gain ``g = M^-1 [1,1]^T``."""
+    """``qdd = f + g u`` at one state (eq. 10-12): drift ``f``, input gain ``g = M^-1 [1, 1]^T``."""
 
     f1_m_s2: float
     f2_rad_s2: float

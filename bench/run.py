@@ -1,0 +1,77 @@
+"""``make bench``: measures the hot paths and writes ``bench/results.json``.
+
+Every figure names its unit; machine noise is handled with warm-up, repeats and medians.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from onboard.control.registry import CONTROLLER_NAMES, make_controller
+from onboard.msgs import PlanarState, Reference
+from sim_bridge.desk import DeskSetup, run_experiment
+
+RESULTS_PATH = Path(__file__).with_name("results.json")
+
+
+def control_step_us(name: str, steps: int = 5000, repeats: int = 5) -> dict[str, float]:
+    """Cost of one controller step (us) along a realistic closed-loop state sequence."""
+    run = run_experiment(make_controller(name), DeskSetup(experiment=1, course="flat"))
+    trace = run.trace
+    states = [
+        PlanarState(float(x), float(v), float(p), 0.0)
+        for x, v, p in zip(trace.x_m[:steps], run.speed_m_s[:steps], trace.phi_rad[:steps],
+                           strict=True)
+    ]
+    samples: list[float] = []
+    for _ in range(repeats):
+        controller = make_controller(name)
+        for k, state in enumerate(states):
+            ref = Reference(3.0 * k * 0.002, 3.0, 0.0)
+            t0 = time.perf_counter_ns()
+            controller.step(state, ref, 0.002)
+            samples.append((time.perf_counter_ns() - t0) / 1000.0)
+    arr = np.array(samples)
+    return {"p50": round(float(np.percentile(arr, 50)), 2),
+            "p99": round(float(np.percentile(arr, 99)), 2)}
+
+
+def desk_speed_x_realtime(name: str, repeats: int = 3) -> float:
+    """Simulated seconds per wall second of experiment 1 on the paper course at 500 Hz."""
+    speeds = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run = run_experiment(make_controller(name), DeskSetup(experiment=1, course="paper"))
+        speeds.append(float(run.trace.t_s[-1]) / (time.perf_counter() - t0))
+    return round(statistics.median(speeds), 1)
+
+
+def main() -> None:
+    results: dict[str, object] = {
+        "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "units": {
+            "control_step_us": "microseconds per controller step, p50/p99 over 5x5000 steps",
+            "desk_speed_x_realtime": "simulated s per wall s, experiment 1, paper course, 500 Hz",
+        },
+        "control_step_us": {},
+        "desk_speed_x_realtime": {},
+    }
+    print(f"{'controller':<10} {'step p50 us':>12} {'step p99 us':>12} {'desk x realtime':>16}")
+    for name in CONTROLLER_NAMES:
+        step = control_step_us(name)
+        speed = desk_speed_x_realtime(name)
+        results["control_step_us"][name] = step  # type: ignore[index]
+        results["desk_speed_x_realtime"][name] = speed  # type: ignore[index]
+        print(f"{name:<10} {step['p50']:>12.1f} {step['p99']:>12.1f} {speed:>16.1f}")
+    RESULTS_PATH.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    print(f"wrote {RESULTS_PATH}")
+
+
+if __name__ == "__main__":
+    main()

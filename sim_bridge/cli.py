@@ -1,0 +1,128 @@
+"""``spherepilot-sim``: the simulator and the desk experiments (interfaces.md).
+
+Exit status: 0 success (no convergence is a result, not a failure), 1 the operation failed,
+2 bad usage or bad input (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import cast
+
+from ground.analysis.metrics import Band, format_table
+from ground.analysis.paper import paper_results
+from ground.analysis.plots import plot_traces
+from onboard.control.gains_file import load_gains_file
+from onboard.control.registry import CONTROLLER_NAMES, ControllerConfigError, make_controller
+from sim_bridge.desk import DeskSetup, run_experiment
+
+
+class UsageError(Exception):
+    """Bad input: reported as one line, exit status 2."""
+
+
+def _parse_setting(text: str) -> tuple[str, object]:
+    key, sep, raw = text.partition("=")
+    if not sep or not key:
+        raise UsageError(f"--set expects NAME=VALUE, got {text!r}")
+    try:
+        value: object = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return key.strip(), value
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    preset, settings = args.preset or "default", {}
+    controller_name = args.controller
+    if args.gains:
+        if args.preset:
+            raise UsageError("give either --preset or --gains, not both")
+        gains = load_gains_file(args.gains)
+        if gains.controller != controller_name:
+            raise UsageError(
+                f"gains file {args.gains} is for {gains.controller}, not {controller_name}"
+            )
+        preset, settings = gains.preset, dict(gains.settings)
+    if args.fractional:
+        if controller_name != "fai-hsmc":
+            raise UsageError("--fractional applies to the fai-hsmc controller only")
+        settings["fractional"] = args.fractional
+    settings.update(_parse_setting(item) for item in args.set)
+    controller = make_controller(
+        controller_name, preset=preset, settings=settings, gravity_factor=args.gravity_factor
+    )
+    setup = DeskSetup(
+        experiment=args.exp,
+        course=args.course,
+        rate_hz=args.rate_hz,
+        band=Band(args.eps_x, args.hold),
+    )
+    run = run_experiment(controller, setup)
+    report = dict(run.report)
+    report["preset"] = args.gains or preset
+    report["seed"] = args.seed
+    if args.plot:
+        arrivals = cast(dict[str, float | None], run.report.get("feature_reached_s", {}))
+        reached = [t for t in arrivals.values() if t is not None]
+        title = f"Experiment {args.exp}, {controller_name} ({report['preset']}), {args.course}"
+        plot_traces({controller_name: run.trace}, args.plot, title=title, features_s=reached)
+        report["plot"] = str(args.plot)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(format_table([report], paper=paper_results()))
+        if run.lost:
+            print(f"robot LOST at t = {run.trace.t_s[-1]:.2f} s (pendulum over 150 deg)")
+        if args.plot:
+            print(f"plot written to {args.plot}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="spherepilot-sim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    exp = sub.add_parser("experiment", help="run one of the paper's experiments in-process")
+    exp.add_argument("--exp", type=int, choices=(1, 2, 3), default=1)
+    exp.add_argument("--controller", choices=CONTROLLER_NAMES, default="fai-hsmc")
+    exp.add_argument("--json", action="store_true", help="print the indicator JSON only")
+    exp.add_argument(
+        "--seed", type=int, default=0,
+        help="random seed (recorded; ideal sensors and a deterministic plant use no randomness)",
+    )
+    exp.add_argument("--preset", help="built-in gains (e.g. default, paper, paper-printed)")
+    exp.add_argument("--gains", help="a gains TOML file (as written by 'tune')")
+    exp.add_argument("--fractional", choices=("cfe", "oustaloup", "gl"))
+    exp.add_argument("--gravity-factor", type=float, choices=(1.0, 2.0))
+    exp.add_argument("--course", choices=("paper", "flat"), default="paper")
+    exp.add_argument("--plot", metavar="FILE.png")
+    exp.add_argument("--rate-hz", type=float, default=500.0, help="control rate (default 500)")
+    exp.add_argument("--eps-x", type=float, default=0.05, help="convergence band (m)")
+    exp.add_argument("--hold", type=float, default=1.0, help="convergence hold time (s)")
+    exp.add_argument(
+        "--set", action="append", default=[], metavar="NAME=VALUE",
+        help="override one gain or variant field (repeatable), e.g. --set k1=0.8",
+    )
+    exp.set_defaults(handler=_experiment)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if getattr(args, "rate_hz", 500.0) <= 0:
+            raise UsageError("--rate-hz must be positive")
+        return int(args.handler(args))
+    except (UsageError, ControllerConfigError, ValueError) as exc:
+        print(f"spherepilot-sim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("spherepilot-sim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
