@@ -105,7 +105,8 @@ PRESETS: dict[str, FaiHsmcConfig] = {
 }
 
 _SOLVE_TOL_NM = 1e-7
-_SOLVE_ITERATIONS = 40
+_SOLVE_ITERATIONS = 60
+_NEWTON_ITERATIONS = 6
 
 
 def _sign(value: float) -> float:
@@ -136,7 +137,6 @@ class FaiHsmc:
             params, gravity_factor=v.gravity_factor, with_friction=v.feedforward == "model"
         )
         self._balance_model = NominalModel(params, gravity_factor=v.gravity_factor)
-        self._switch: Callable[[float], float] = math.tanh if v.switching == "smooth" else _sign
         boundary = g.sat_boundary
         self._sat: Callable[[float], float] = (
             (lambda s: sat(s, boundary)) if v.switching == "smooth" else _sign
@@ -201,15 +201,17 @@ class FaiHsmc:
             c[0] * surf[0].s_ddot[0] + c[1] * surf[1].s_ddot[0],
             c[0] * surf[0].s_ddot[1] + c[1] * surf[1].s_ddot[1],
         )
-        adaptive_fixed = sum(ck2[i] * self._eta[i] * surf[i].s for i in range(2))
-
-        def residual(u: float) -> float:
-            s = s_lin[0] + s_lin[1] * u
-            total = sdot_lin[0] + sdot_lin[1] * u + g.eps1 * s + g.eps2 * self._switch(s)
-            for i in range(2):
-                sd = surf[i].s_dot
-                total += ck2[i] * self._mu[i] * self._sat(sd[0] + sd[1] * u)
-            return total + adaptive_fixed
+        law = _ReachingLaw(
+            sdot_lin,
+            s_lin,
+            (surf[0].s_dot, surf[1].s_dot),
+            (ck2[0] * self._mu[0], ck2[1] * self._mu[1]),
+            ck2[0] * self._eta[0] * surf[0].s + ck2[1] * self._eta[1] * surf[1].s,
+            g.eps1,
+            g.eps2,
+            smooth=v.switching == "smooth",
+            boundary=g.sat_boundary,
+        )
 
         feedforward_nm = 0.0
         if v.feedforward == "printed":
@@ -218,14 +220,14 @@ class FaiHsmc:
             )
         limit = self.torque_limit_nm
         # u = tau + tau_fc: the law's bracket for u is the torque limit shifted by tau_fc
-        u_raw = _solve(residual, -limit - feedforward_nm, limit - feedforward_nm)
+        u_raw = _solve(law, -limit - feedforward_nm, limit - feedforward_nm, self._u_prev)
         tau_nm = clamp(u_raw + feedforward_nm, -limit, limit)
         saturated = abs(u_raw + feedforward_nm) >= limit
         u_applied = tau_nm - feedforward_nm
         for i in range(2):
+            # the operators' history holds the e'' they were fed (of the applied torque, or of
+            # the previous one in the printed reading)
             edd_applied = edd_ops[i][0] + edd_ops[i][1] * u_applied
-            if v.torque_solve == "previous":
-                edd_applied = edd[i][0] + edd[i][1] * u_applied
             chains[i].commit(errors[i][0], edd_applied, integrate=not saturated)
         s_value = s_lin[0] + s_lin[1] * u_applied
         sdot_i = [surf[i].s_dot[0] + surf[i].s_dot[1] * u_applied for i in range(2)]
@@ -291,22 +293,91 @@ class FaiHsmc:
             self._eta[i] = clamp(self._eta[i] + eta_rate * dt_s, low_eta, g.eta_max)
 
 
-def _solve(residual: Callable[[float], float], low: float, high: float) -> float:
-    """Root of a scalar, piecewise-smooth ``residual`` in ``[low, high]`` (Illinois regula falsi:
-    bracketing, so it always converges, superlinear on the smooth parts).
+class _ReachingLaw:
+    """The residual of the reaching law (32) with the adaptive terms, as a function of ``u``::
 
-    If the root lies outside the interval, the end with the smaller ``|residual|`` is returned
-    (the torque then saturates there)."""
+        r(u) = S'_(u) + eps1 S(u) + eps2 psi(S(u)) + sum_i w_i sigma(S_i'(u)) + C
+
+    with ``S'_ = c1 S1'' + c2 S2''``, every ``S`` affine in ``u``, ``psi`` = tanh or sign and
+    ``sigma`` = sat or sign. ``__call__`` gives ``(r, dr/du)``."""
+
+    __slots__ = ("_a", "_s", "_d", "_w", "_c", "_e1", "_e2", "_smooth", "_inv_b")
+
+    def __init__(
+        self,
+        sdot_lin: Affine,
+        s_lin: Affine,
+        sdot_i: tuple[Affine, Affine],
+        weights: tuple[float, float],
+        constant: float,
+        eps1: float,
+        eps2: float,
+        *,
+        smooth: bool,
+        boundary: float,
+    ) -> None:
+        self._a, self._s, self._d, self._w, self._c = sdot_lin, s_lin, sdot_i, weights, constant
+        self._e1, self._e2, self._smooth, self._inv_b = eps1, eps2, smooth, 1.0 / boundary
+
+    def __call__(self, u: float) -> tuple[float, float]:
+        s0, s1 = self._s
+        s = s0 + s1 * u
+        r = self._a[0] + self._a[1] * u + self._e1 * s + self._c
+        slope = self._a[1] + self._e1 * s1
+        if self._smooth:
+            t = math.tanh(s)
+            r += self._e2 * t
+            slope += self._e2 * (1.0 - t * t) * s1
+        else:
+            r += self._e2 * _sign(s)
+        for (d0, d1), w in zip(self._d, self._w, strict=True):
+            if w == 0.0:
+                continue
+            x = d0 + d1 * u
+            if self._smooth:
+                y = x * self._inv_b
+                if -1.0 < y < 1.0:
+                    r += w * y
+                    slope += w * d1 * self._inv_b
+                else:
+                    r += w if y > 0.0 else -w
+            else:
+                r += w * _sign(x)
+        return r, slope
+
+
+def _solve(
+    law: Callable[[float], tuple[float, float]], low: float, high: float, guess: float
+) -> float:
+    """Root of the scalar, piecewise-smooth ``law`` in ``[low, high]``.
+
+    Newton from ``guess`` (the previous torque: two or three evaluations in steady operation);
+    if it leaves the interval or stalls, Illinois regula falsi on the bracket, which always
+    converges. A root outside the interval gives the end with the smaller ``|r|`` (the torque
+    then saturates there)."""
+    u = min(max(guess, low), high)
+    for _ in range(_NEWTON_ITERATIONS):
+        r, slope = law(u)
+        if r == 0.0:
+            return u
+        if slope == 0.0:
+            break
+        u_next = u - r / slope
+        if not low <= u_next <= high:
+            break
+        if abs(u_next - u) < _SOLVE_TOL_NM:
+            return u_next
+        u = u_next
     a, b = low, high
-    ra, rb = residual(a), residual(b)
+    ra, rb = law(a)[0], law(b)[0]
     if (ra > 0.0) == (rb > 0.0) or ra == 0.0 or rb == 0.0:
         return a if abs(ra) <= abs(rb) else b
     side = 0
     x = a
     for _ in range(_SOLVE_ITERATIONS):
         x = (a * rb - b * ra) / (rb - ra)
-        rx = residual(x)
-        if rx == 0.0 or b - a < _SOLVE_TOL_NM:
+        rx = law(x)[0]
+        if rx == 0.0:
             return x
         if (rx > 0.0) == (rb > 0.0):
             b, rb = x, rx
@@ -318,7 +389,7 @@ def _solve(residual: Callable[[float], float], low: float, high: float) -> float
             if side == 1:
                 rb *= 0.5
             side = 1
-        if abs(b - a) < _SOLVE_TOL_NM:
+        if b - a < _SOLVE_TOL_NM:
             break
     return x
 

@@ -94,19 +94,31 @@ def test_given_balance_variant_then_sign_follows_the_reading(variant: str) -> No
         assert angle > rolling.balance_angle_rad(3.0)
 
 
-def test_given_a_bracketed_root_when_solving_then_it_is_found() -> None:
-    root = _solve(lambda u: 3.0 - 2.0 * u - 0.5 * math.tanh(u), -8.0, 8.0)
-    assert 3.0 - 2.0 * root - 0.5 * math.tanh(root) == pytest.approx(0.0, abs=1e-6)
+def _smooth_law(u: float) -> tuple[float, float]:
+    t = math.tanh(u)
+    return 3.0 - 2.0 * u - 0.5 * t, -2.0 - 0.5 * (1.0 - t * t)
+
+
+@pytest.mark.parametrize("guess", [-8.0, 0.0, 5.0])
+def test_given_a_bracketed_root_when_solving_then_it_is_found(guess: float) -> None:
+    root = _solve(_smooth_law, -8.0, 8.0, guess)
+    assert _smooth_law(root)[0] == pytest.approx(0.0, abs=1e-6)
 
 
 def test_given_a_root_outside_the_limits_when_solving_then_nearest_end() -> None:
-    assert _solve(lambda u: 100.0 - u, -8.0, 8.0) == 8.0
-    assert _solve(lambda u: -100.0 - u, -8.0, 8.0) == -8.0
+    assert _solve(lambda u: (100.0 - u, -1.0), -8.0, 8.0, 0.0) == 8.0
+    assert _solve(lambda u: (-100.0 - u, -1.0), -8.0, 8.0, 0.0) == -8.0
 
 
 def test_given_a_discontinuous_residual_when_solving_then_it_brackets_the_jump() -> None:
-    root = _solve(lambda u: -1.0 if u > 0.5 else 1.0, -8.0, 8.0)
+    root = _solve(lambda u: (-1.0 if u > 0.5 else 1.0, 0.0), -8.0, 8.0, 0.0)
     assert root == pytest.approx(0.5, abs=1e-6)
+
+
+def test_given_a_newton_cycle_when_solving_then_the_bracket_takes_over() -> None:
+    """``atan`` makes plain Newton from far away overshoot and diverge."""
+    root = _solve(lambda u: (-math.atan(u - 1.0), -1.0 / (1.0 + (u - 1.0) ** 2)), -8.0, 8.0, 7.0)
+    assert root == pytest.approx(1.0, abs=1e-6)
 
 
 def test_given_reset_then_the_run_repeats_exactly() -> None:
