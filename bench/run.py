@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import vcan_bench
 from onboard.control.registry import CONTROLLER_NAMES, make_controller
 from onboard.msgs import PlanarState, Reference
 from sim_bridge.desk import DeskSetup, run_experiment
@@ -53,22 +54,33 @@ def desk_speed_x_realtime(name: str, repeats: int = 3) -> float:
 
 
 def main() -> None:
-    results: dict[str, object] = {
-        "machine": {"python": platform.python_version(), "processor": platform.machine()},
-        "units": {
-            "control_step_us": "microseconds per controller step, p50/p99 over 5x5000 steps",
-            "desk_speed_x_realtime": "simulated s per wall s, experiment 1, paper course, 500 Hz",
-        },
-        "control_step_us": {},
-        "desk_speed_x_realtime": {},
+    units = {
+        "control_step_us": "microseconds per controller step, p50/p99 over 5x5000 steps",
+        "desk_speed_x_realtime": "simulated s per wall s, experiment 1, paper course, 500 Hz",
+        "can_rtt_us_p50": "us, virtual CAN round trip between two processes via the hub",
+        "can_rtt_us_p99": "us, as can_rtt_us_p50, 99th percentile",
+        "can_throughput_frames_per_s": "classic frames/s one way through the hub",
     }
+    step_us: dict[str, dict[str, float]] = {}
+    desk_speed: dict[str, float] = {}
     print(f"{'controller':<10} {'step p50 us':>12} {'step p99 us':>12} {'desk x realtime':>16}")
     for name in CONTROLLER_NAMES:
-        step = control_step_us(name)
-        speed = desk_speed_x_realtime(name)
-        results["control_step_us"][name] = step  # type: ignore[index]
-        results["desk_speed_x_realtime"][name] = speed  # type: ignore[index]
-        print(f"{name:<10} {step['p50']:>12.1f} {step['p99']:>12.1f} {speed:>16.1f}")
+        step_us[name] = control_step_us(name)
+        desk_speed[name] = desk_speed_x_realtime(name)
+        print(
+            f"{name:<10} {step_us[name]['p50']:>12.1f} {step_us[name]['p99']:>12.1f} "
+            f"{desk_speed[name]:>16.1f}"
+        )
+    can_figures = vcan_bench.run()
+    for key, value in can_figures.items():
+        print(f"{key:<32} {value:>12.1f}")
+    results = {
+        "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "units": units,
+        "control_step_us": step_us,
+        "desk_speed_x_realtime": desk_speed,
+        **can_figures,
+    }
     RESULTS_PATH.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {RESULTS_PATH}")
 

@@ -142,6 +142,7 @@ class FaiHsmc:
             (lambda s: sat(s, boundary)) if v.switching == "smooth" else _sign
         )
         self._chains: tuple[SurfaceChain, SurfaceChain] | None = None
+        self._phi_d_cache = (math.nan, 0.0)  # (reference speed, balance angle)
         self._dt_s = 0.0
         self.reset()
 
@@ -168,12 +169,15 @@ class FaiHsmc:
         self, state: PlanarState, reference: Reference, dt_s: float
     ) -> tuple[float, Diagnostics]:
         """Torque for this period (eq. 41-42 solved for the current torque) and internals."""
-        values = (state.x_m, state.xd_m_s, state.phi_rad, state.phid_rad_s, reference.x_m)
-        if not all(math.isfinite(x) for x in values) or not dt_s > 0.0:
+        # one finiteness test for all inputs: a sum is non-finite if any term is (or overflows)
+        total = state.x_m + state.xd_m_s + state.phi_rad + state.phid_rad_s + reference.x_m
+        if not math.isfinite(total + reference.xd_m_s + reference.xdd_m_s2) or not dt_s > 0.0:
             self._tau_prev_nm = 0.0
             return 0.0, {"invalid": 1.0}
         g, v = self.config.gains, self.config.variant
-        phi_d = self.balance_angle_rad(reference.xd_m_s)
+        if reference.xd_m_s != self._phi_d_cache[0]:
+            self._phi_d_cache = (reference.xd_m_s, self.balance_angle_rad(reference.xd_m_s))
+        phi_d = self._phi_d_cache[1]
         errors = (
             (reference.x_m - state.x_m, reference.xd_m_s - state.xd_m_s, reference.xdd_m_s2),
             (phi_d - state.phi_rad, -state.phid_rad_s, 0.0),

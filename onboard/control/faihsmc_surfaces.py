@@ -19,17 +19,17 @@ neighbouring signal of the chain ``(integral e, e, e', e'', d/dt e'')``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from onboard.fractional import make_operator
 
 Affine = tuple[float, float]
 
 
-@dataclass(frozen=True, slots=True)
-class SurfaceValues:
-    """``S`` (a value), ``S'`` and ``S''`` (affine in the current torque: ``(at u=0, d/du)``)."""
+class SurfaceValues(NamedTuple):
+    """``S`` (a value), ``S'`` and ``S''`` (affine in the current torque: ``(at u=0, d/du)``).
+
+    A NamedTuple, not a frozen dataclass: it is built twice per control tick."""
 
     s: float
     s_dot: Affine
