@@ -1,0 +1,186 @@
+"""Arming checks, failsafes, setpoint limits and the loop watchdog.
+
+Pure decisions (``prearm_failures``, ``Failsafes.evaluate``, ``check_speed_setpoint``) plus one
+small thread (:class:`LoopWatchdog`) that stops the motor if the loop itself stalls. Link
+timeouts use wall-clock time (a link is real even when the vehicle runs in lockstep); physics
+limits use the vehicle's state.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import Enum
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyConfig:
+    """Limits and failsafe settings (parameters ``SPD_MAX``, ``LEAN_MAX``, ``FS_*``, ``ARM_*``)."""
+
+    speed_max_m_s: float = 8.0
+    lean_max_rad: float = math.radians(75.0)
+    gcs_failsafe_enabled: bool = True
+    gcs_timeout_s: float = 5.0
+    rtk_fix_min: int = 4
+    loop_stall_s: float = 0.2
+    drive_timeout_s: float = 0.3
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleHealth:
+    """What the checks look at, gathered once per tick by the vehicle."""
+
+    drives_found: tuple[bool, ...]
+    drives_healthy: tuple[bool, ...]
+    drive_errors: tuple[int, ...]
+    estimator_ready: bool
+    estimator_diverged: bool
+    rtk_fix_quality: int
+    loop_healthy: bool
+
+
+class Action(Enum):
+    """What a failsafe asks the vehicle to do."""
+
+    HOLD = "HOLD"
+    DISARM = "DISARM"
+
+
+@dataclass(frozen=True, slots=True)
+class FailsafeEvent:
+    action: Action
+    reason: str
+
+
+def prearm_failures(health: VehicleHealth, config: SafetyConfig) -> list[str]:
+    """Every reason the vehicle may not arm now, as ArduPilot-style ``PreArm: ...`` texts."""
+    failures = []
+    for node, (found, healthy, errors) in enumerate(
+        zip(health.drives_found, health.drives_healthy, health.drive_errors, strict=True)
+    ):
+        if not found:
+            failures.append(f"PreArm: drive {node} not responding")
+        elif not healthy:
+            failures.append(f"PreArm: drive {node} encoder or heartbeat timeout")
+        elif errors:
+            failures.append(f"PreArm: drive {node} reports error 0x{errors:08x}")
+    if health.estimator_diverged:
+        failures.append("PreArm: estimator diverged")
+    elif not health.estimator_ready:
+        failures.append("PreArm: estimator not ready")
+    if health.rtk_fix_quality < config.rtk_fix_min:
+        failures.append(
+            f"PreArm: RTK fix quality {health.rtk_fix_quality} below {config.rtk_fix_min}"
+        )
+    if not health.loop_healthy:
+        failures.append("PreArm: control loop overrunning")
+    return failures
+
+
+class Failsafes:
+    """Decides, once per tick while armed, whether to HOLD or DISARM (latched per cause)."""
+
+    def __init__(self, config: SafetyConfig) -> None:
+        self.config = config
+        self._gcs_latched = False
+
+    def evaluate(
+        self,
+        health: VehicleHealth,
+        speed_m_s: float,
+        lean_rad: float,
+        gcs_silence_s: float | None,
+        in_hold: bool,
+    ) -> FailsafeEvent | None:
+        """The most severe failsafe due now, or None. ``gcs_silence_s`` is the wall time since
+        the last GCS heartbeat (None: never heard one, which does not trigger)."""
+        c = self.config
+        for node, (found, healthy) in enumerate(
+            zip(health.drives_found, health.drives_healthy, strict=True)
+        ):
+            if not (found and healthy):
+                return FailsafeEvent(Action.DISARM, f"drive {node} timeout")
+        if health.estimator_diverged:
+            return FailsafeEvent(Action.DISARM, "estimator diverged")
+        if not (math.isfinite(speed_m_s) and math.isfinite(lean_rad)):
+            return FailsafeEvent(Action.DISARM, "state not finite")
+        if not in_hold and abs(speed_m_s) > c.speed_max_m_s:
+            return FailsafeEvent(Action.HOLD, f"speed {abs(speed_m_s):.1f} m/s over SPD_MAX")
+        if not in_hold and abs(lean_rad) > c.lean_max_rad:
+            return FailsafeEvent(
+                Action.HOLD, f"lean {math.degrees(abs(lean_rad)):.0f} deg over LEAN_MAX"
+            )
+        if c.gcs_failsafe_enabled and gcs_silence_s is not None:
+            if gcs_silence_s > c.gcs_timeout_s:
+                if not self._gcs_latched and not in_hold:
+                    self._gcs_latched = True
+                    return FailsafeEvent(Action.HOLD, "GCS heartbeat lost")
+            else:
+                self._gcs_latched = False
+        return None
+
+
+def check_speed_setpoint(speed_m_s: float, config: SafetyConfig) -> str | None:
+    """Why a speed setpoint is refused, or None if it is acceptable."""
+    if not math.isfinite(speed_m_s):
+        return "speed setpoint is not a finite number"
+    if abs(speed_m_s) > config.speed_max_m_s:
+        return f"speed {speed_m_s:g} m/s beyond SPD_MAX {config.speed_max_m_s:g} m/s"
+    return None
+
+
+class LoopWatchdog:
+    """A thread independent of the loop: if ``kick`` is not called for ``stall_s`` of wall
+    time while armed, ``on_stall`` runs once (it must stop the motor on its own)."""
+
+    def __init__(
+        self,
+        stall_s: float,
+        on_stall: Callable[[float], None],
+        time_fn: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._stall_s = stall_s
+        self._on_stall = on_stall
+        self._time_fn = time_fn
+        self._last_kick = time_fn()
+        self._armed = False
+        self._fired = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="loop-watchdog", daemon=True)
+
+    def start(self) -> LoopWatchdog:
+        self._thread.start()
+        return self
+
+    def kick(self, armed: bool) -> None:
+        """Called by the loop every tick."""
+        self._last_kick = self._time_fn()
+        self._armed = armed
+        if not armed:
+            self._fired = False
+
+    @property
+    def fired(self) -> bool:
+        return self._fired
+
+    def check(self) -> bool:
+        """One watchdog decision (the thread calls it; tests may too)."""
+        silence = self._time_fn() - self._last_kick
+        if self._armed and not self._fired and silence > self._stall_s:
+            self._fired = True
+            self._on_stall(silence)
+            return True
+        return False
+
+    def _run(self) -> None:
+        period = min(0.02, self._stall_s / 5.0)
+        while not self._stop.wait(period):
+            self.check()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
