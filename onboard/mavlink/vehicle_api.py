@@ -1,0 +1,94 @@
+"""The contract between the MAVLink endpoint and the vehicle (the composition root).
+
+The endpoint never reaches into the loop: it reads a frozen :class:`Telemetry` snapshot that the
+loop publishes each tick, and asks for changes through :class:`VehicleCommands`, which answer
+with a :class:`CommandOutcome` (MAV_RESULT plus an optional STATUSTEXT reason). Units are SI;
+the forward axis of the robot is local x (NED north), phi is the pendulum pitch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from onboard.modes import Mission
+
+
+@dataclass(frozen=True, slots=True)
+class CommandOutcome:
+    """``result`` is a MAV_RESULT value (0 ACCEPTED, 1 TEMPORARILY_REJECTED, 2 DENIED,
+    3 UNSUPPORTED, 4 FAILED); ``text`` goes out as STATUSTEXT when set."""
+
+    result: int
+    text: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SensorHealth:
+    """SYS_STATUS sensor bits, set truthfully: present / enabled / healthy per sensor."""
+
+    imu_present: bool = False
+    imu_healthy: bool = False
+    gps_present: bool = False
+    gps_healthy: bool = False
+    motors_present: bool = False
+    motors_healthy: bool = False
+    estimator_healthy: bool = False
+    rc_present: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Telemetry:
+    """One tick's published state (all fields plain numbers, safe to read from any thread)."""
+
+    time_s: float = 0.0
+    """Vehicle time since boot (simulated in lockstep)."""
+    armed: bool = False
+    custom_mode: int = 4
+    system_status: int = 3  # MAV_STATE_STANDBY
+    x_m: float = 0.0
+    vx_m_s: float = 0.0
+    phi_rad: float = 0.0
+    phid_rad_s: float = 0.0
+    lat_deg: float = 0.0
+    lon_deg: float = 0.0
+    alt_m: float = 0.0
+    gps_fix_type: int = 0  # GPS_FIX_TYPE (6 = RTK fixed, 5 = RTK float)
+    gps_satellites: int = 0
+    gps_hdop: float = 0.0
+    gps_time_s: float = 0.0
+    battery_voltage_v: float = float("nan")
+    battery_current_a: float = float("nan")
+    torque_nm: float = 0.0
+    reference_x_m: float = 0.0
+    reference_v_m_s: float = 0.0
+    loop_period_p99_us: float = 0.0
+    loop_overruns: int = 0
+    loop_load_pct: float = 0.0
+    sensors: SensorHealth = field(default_factory=SensorHealth)
+    controller: str = "fai-hsmc"
+    diagnostics: tuple[tuple[str, float], ...] = ()
+    """Controller internals (names <= 10 chars) for NAMED_VALUE_FLOAT."""
+
+
+class VehicleCommands(Protocol):
+    """What the endpoint may ask of the vehicle; each call is thread-safe and quick."""
+
+    def telemetry(self) -> Telemetry: ...
+
+    def arm(self, arm: bool, *, force: bool = False) -> CommandOutcome: ...
+
+    def set_mode(self, custom_mode: int) -> CommandOutcome: ...
+
+    def change_speed(self, speed_m_s: float) -> CommandOutcome: ...
+
+    def velocity_setpoint(self, vx_m_s: float) -> CommandOutcome: ...
+
+    def start_mission(self) -> CommandOutcome: ...
+
+    def upload_mission(self, mission: Mission) -> CommandOutcome: ...
+
+    def mission(self) -> Mission: ...
+
+    def gcs_heartbeat(self, wall_time_s: float) -> None:
+        """A GCS heartbeat arrived (feeds the GCS failsafe)."""
