@@ -13,6 +13,7 @@ from typing import Any
 
 from onboard.control import ahsmc, faihsmc, hsmc, pid
 from onboard.control.base import Controller
+from onboard.errors import ConfigError
 from onboard.model import BYQ_GS, NominalModel, RobotParams
 
 CONTROLLER_NAMES = ("fai-hsmc", "ahsmc", "hsmc", "pid")
@@ -23,7 +24,7 @@ _BASELINES: dict[str, tuple[Any, Mapping[str, Any]]] = {
 }
 
 
-class ControllerConfigError(ValueError):
+class ControllerConfigError(ConfigError, ValueError):
     """An unknown controller, preset or setting (the message says which and what exists)."""
 
 

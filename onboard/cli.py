@@ -1,0 +1,121 @@
+"""``spherepilot-onboard``: the onboard autopilot service and its hardware tools.
+
+Subcommands (interfaces.md): ``probe`` (the bring-up tool). Each subcommand is one
+``_add_<name>(subparsers)`` function that sets ``handler``; the device options shared by every
+subcommand that opens hardware are added by :func:`add_device_options` and resolved by
+:func:`load_devices`.
+
+Exit status: 0 success, 1 the operation failed, 2 bad usage or bad configuration (one line on
+stderr, never a traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from onboard.devices import DeviceConfig
+from onboard.errors import ConfigError, SpherePilotError
+
+PROG = "spherepilot-onboard"
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+DEFAULT_PROBE_S = 2.0
+MAX_PROBE_S = 3600.0
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2) instead of usage + message."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def add_device_options(parser: argparse.ArgumentParser) -> None:
+    """``--config FILE`` and ``--sim-endpoints FILE`` (the latter replaces [devices])."""
+    parser.add_argument("--config", metavar="FILE",
+                        help="TOML configuration file; its [devices] table says what to open")
+    parser.add_argument("--sim-endpoints", metavar="FILE",
+                        help="endpoints JSON written by 'spherepilot-sim serve' (replaces the "
+                             "[devices] table of --config)")
+
+
+def load_devices(args: argparse.Namespace) -> DeviceConfig:
+    """The devices of ``--sim-endpoints`` if given, else of ``--config``; ConfigError if
+    neither is given or the file is bad."""
+    if args.sim_endpoints:
+        return DeviceConfig.from_sim_endpoints(args.sim_endpoints)
+    if args.config:
+        return DeviceConfig.from_toml(args.config)
+    raise ConfigError("no devices: give --config FILE (with a [devices] table) or "
+                      "--sim-endpoints FILE")
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and 0.0 < value <= MAX_PROBE_S):
+        raise argparse.ArgumentTypeError(f"must be in (0, {MAX_PROBE_S:g}] s, not {text}")
+    return value
+
+
+def _add_probe(sub: argparse._SubParsersAction[_Parser]) -> None:
+    p = sub.add_parser("probe", help="open every device, listen, report what answers",
+                       description="Open every configured device, ask the drives for their "
+                       "bus voltage, listen for S seconds and report per device: found or "
+                       "not, message rates, errors, last values.")
+    add_device_options(p)
+    p.add_argument("--seconds", type=_seconds, default=DEFAULT_PROBE_S, metavar="S",
+                   help=f"how long to listen (default {DEFAULT_PROBE_S:g})")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.set_defaults(handler=_probe)
+
+
+def _probe(args: argparse.Namespace) -> int:
+    from onboard.probe import format_report, run_probe  # imports python-can and pyserial
+
+    devices = load_devices(args)
+    print(f"{PROG} probe: listening {args.seconds:g} s ...", file=sys.stderr)
+    report = run_probe(devices, args.seconds)
+    if args.json:
+        print(json.dumps(report, allow_nan=False))
+    else:
+        print(format_report(report))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = _Parser(prog=PROG, description="SpherePilot onboard autopilot and hardware tools")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                parser_class=_Parser)
+    _add_probe(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``spherepilot-onboard`` with ``argv`` (default: sys.argv); return the exit status."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, or a usage error already printed
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    try:
+        return int(args.handler(args))
+    except ConfigError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except SpherePilotError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
