@@ -1,0 +1,113 @@
+"""The fixed-rate loop: read -> estimate -> mode -> control -> write, once per clock tick, with
+timing statistics (period, compute time, overruns) for telemetry, the log and benchmarks."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from onboard.clock import Clock
+
+STATS_WINDOW = 2048  # ticks kept for the percentiles
+
+
+@dataclass(frozen=True, slots=True)
+class LoopStats:
+    """Timing over the last ``STATS_WINDOW`` ticks (microseconds) and totals."""
+
+    ticks: int
+    overruns: int
+    period_p50_us: float
+    period_p99_us: float
+    period_max_us: float
+    compute_p50_us: float
+    compute_p99_us: float
+    load_pct: float
+    """Compute time as a share of the nominal period (p50)."""
+
+
+class LoopTimer:
+    """Ring buffers of tick periods and compute times (no allocation per tick)."""
+
+    def __init__(self, period_s: float, time_fn: Callable[[], float] = time.perf_counter) -> None:
+        self._period_s = period_s
+        self._time_fn = time_fn
+        self._periods = np.zeros(STATS_WINDOW)
+        self._computes = np.zeros(STATS_WINDOW)
+        self._count = 0
+        self._period_count = 0
+        self._last_start: float | None = None
+        self._start = 0.0
+
+    def begin(self) -> None:
+        """Mark the start of a tick's work."""
+        now = self._time_fn()
+        if self._last_start is not None:
+            self._periods[self._period_count % STATS_WINDOW] = now - self._last_start
+            self._period_count += 1
+        self._last_start = now
+        self._start = now
+
+    def end(self) -> float:
+        """Mark the end of a tick's work; returns its compute time (s)."""
+        compute = self._time_fn() - self._start
+        self._computes[self._count % STATS_WINDOW] = compute
+        self._count += 1
+        return compute
+
+    def stats(self, overruns: int) -> LoopStats:
+        n = min(self._count, STATS_WINDOW)
+        n_periods = min(self._period_count, STATS_WINDOW)
+        if n_periods < 1:
+            return LoopStats(self._count, overruns, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        periods = self._periods[:n_periods] * 1e6
+        computes = self._computes[:n] * 1e6
+        p50, p99 = np.percentile(periods, [50.0, 99.0])
+        c50, c99 = np.percentile(computes, [50.0, 99.0])
+        return LoopStats(
+            ticks=self._count,
+            overruns=overruns,
+            period_p50_us=float(p50),
+            period_p99_us=float(p99),
+            period_max_us=float(periods.max()),
+            compute_p50_us=float(c50),
+            compute_p99_us=float(c99),
+            load_pct=float(100.0 * c50 / (self._period_s * 1e6)),
+        )
+
+
+class ControlLoop:
+    """Runs ``tick(t_s)`` on every tick of ``clock`` until ``should_stop()`` or the clock fails
+    (``on_clock_lost`` is then called once and the loop keeps trying)."""
+
+    def __init__(
+        self,
+        clock: Clock,
+        tick: Callable[[float], None],
+        *,
+        on_clock_lost: Callable[[], None] = lambda: None,
+    ) -> None:
+        self.clock = clock
+        self._tick = tick
+        self._on_clock_lost = on_clock_lost
+        self.timer = LoopTimer(clock.period_s)
+
+    def run(self, should_stop: Callable[[], bool]) -> None:
+        lost = False
+        while not should_stop():
+            t_s = self.clock.next_tick()
+            if t_s is None:
+                if not lost:
+                    self._on_clock_lost()
+                lost = True
+                continue
+            lost = False
+            self.timer.begin()
+            self._tick(t_s)
+            self.timer.end()
+
+    def stats(self) -> LoopStats:
+        return self.timer.stats(self.clock.overruns)
