@@ -9,15 +9,34 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+import typing
+from collections.abc import Iterator, Sequence
 from typing import cast
 
-from ground.analysis.metrics import Band, format_table
-from ground.analysis.paper import paper_results
-from ground.analysis.plots import plot_traces
-from onboard.control.gains_file import load_gains_file
-from onboard.control.registry import CONTROLLER_NAMES, ControllerConfigError, make_controller
-from sim_bridge.desk import DeskSetup, run_experiment
+from sim_bridge.serve import add_serve_parser
+
+
+class _ControllerNames:
+    """``choices`` for --controller that imports the controller registry only when argparse
+    actually checks or lists them (it pulls in scipy: 1.4 s that ``serve`` does not need)."""
+
+    def _names(self) -> tuple[str, ...]:
+        from onboard.control.registry import CONTROLLER_NAMES
+
+        return CONTROLLER_NAMES
+
+    def __contains__(self, item: object) -> bool:
+        return item in self._names()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (interfaces.md): ``spherepilot-sim: error: ...``, exit 2."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 class UsageError(Exception):
@@ -36,6 +55,13 @@ def _parse_setting(text: str) -> tuple[str, object]:
 
 
 def _experiment(args: argparse.Namespace) -> int:
+    from ground.analysis.metrics import Band, format_table
+    from ground.analysis.paper import paper_results
+    from ground.analysis.plots import plot_traces
+    from onboard.control.gains_file import load_gains_file
+    from onboard.control.registry import make_controller
+    from sim_bridge.desk import DeskSetup, run_experiment
+
     preset, settings = args.preset or "default", {}
     controller_name = args.controller
     if args.gains:
@@ -83,11 +109,12 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="spherepilot-sim", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="spherepilot-sim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     exp = sub.add_parser("experiment", help="run one of the paper's experiments in-process")
     exp.add_argument("--exp", type=int, choices=(1, 2, 3), default=1)
-    exp.add_argument("--controller", choices=CONTROLLER_NAMES, default="fai-hsmc")
+    exp.add_argument("--controller", choices=_ControllerNames(), default="fai-hsmc",
+                     metavar="NAME", help="one of %(choices)s (default %(default)s)")
     exp.add_argument("--json", action="store_true", help="print the indicator JSON only")
     exp.add_argument(
         "--seed", type=int, default=0,
@@ -107,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="override one gain or variant field (repeatable), e.g. --set k1=0.8",
     )
     exp.set_defaults(handler=_experiment)
+    add_serve_parser(sub)
     return parser
 
 
@@ -116,7 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if getattr(args, "rate_hz", 500.0) <= 0:
             raise UsageError("--rate-hz must be positive")
         return int(args.handler(args))
-    except (UsageError, ControllerConfigError, ValueError) as exc:
+    except (UsageError, ValueError) as exc:  # includes ControllerConfigError, FaultConfigError
         print(f"spherepilot-sim: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

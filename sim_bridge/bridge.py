@@ -1,0 +1,292 @@
+"""The simulator service (``spherepilot-sim serve``): the composition root of the simulator.
+
+Wires a vcan hub CHILD PROCESS and this process's python-can client of it, the
+:class:`~sim_bridge.simulation.Simulation` (plant, course, drives, IMU, RTK, faults), two
+pseudo-terminals and a clock, then publishes the endpoints (interfaces.md)::
+
+    {"can": {"interface": "spherepilot_vcan", "channel": "127.0.0.1:PORT"},
+     "imu": {"port": "/dev/pts/N", "baud": 921600}, "rtk": {"port": "/dev/pts/M", "baud": 115200},
+     "clock": "lockstep", "rate_hz": 500, "drives": [0, 1], "pid": ..., "hub_pid": ...,
+     "seed": 0, "course": "paper", "speedup": null}
+
+Clocks (one thread, no GIL contention; the hub runs in its own process):
+
+- ``realtime``: one plant step per ``1 / rate_hz`` of wall time divided by ``speedup``
+  (deadlines from one anchor: no drift), holding the last torque command; frames received
+  between deadlines act at once. If the loop falls 0.1 s behind it re-anchors (counted).
+- ``lockstep``: one step per Set_Input_Torque for node 0 (node-1 commands are handled but do
+  not advance time). A step writes the period's IMU/RTK bytes to the ptys BEFORE it sends the
+  encoder frames of nodes 0 and 1, so a client woken by node 0's encoder finds them queued.
+  ``speedup`` caps it at that many times real time. While no step happens for
+  ``idle_heartbeat_s`` (wall), every drive's Heartbeat is sent every ``idle_heartbeat_s``, so
+  a client can find the drives before it commands them. Deterministic for a seed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+import can
+
+from sim_bridge.emulators.drive import Frame
+from sim_bridge.emulators.pty import PtyPort
+from sim_bridge.hub_process import HubProcess, HubStartError
+from sim_bridge.simulation import SimConfig, Simulation, StepOutput
+from sim_bridge.vcan import VirtualCanBus
+
+LOG = logging.getLogger(__name__)
+IMU_BAUD = 921_600
+RTK_BAUD = 115_200
+MAX_LAG_S = 0.1
+INPUT_POLL_STEPS = 20  # read what readers wrote to the ptys every this many steps
+Clock = Literal["lockstep", "realtime"]
+
+
+class BridgeError(RuntimeError):
+    """The service cannot start or keep running (one-line message)."""
+
+
+@dataclass(frozen=True, slots=True)
+class BridgeConfig:
+    """How to run the service."""
+
+    sim: SimConfig = field(default_factory=SimConfig)
+    clock: Clock = "lockstep"
+    speedup: float | None = None
+    endpoints_path: Path | None = None
+    duration_s: float | None = None  # stop after this much SIMULATED time
+    idle_heartbeat_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.clock not in ("lockstep", "realtime"):
+            raise ValueError(f"clock must be lockstep or realtime, not {self.clock!r}")
+        if self.speedup is not None and not self.speedup > 0.0:
+            raise ValueError("speedup must be > 0")
+        if self.duration_s is not None and not self.duration_s > 0.0:
+            raise ValueError("duration must be > 0")
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same directory + os.replace."""
+    directory = path.parent if str(path.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+class Bridge:
+    """The running service: ``start()`` -> endpoints, ``run()`` until ``request_stop()`` or
+    the duration, ``close()`` (idempotent; also on ``with`` exit)."""
+
+    def __init__(self, config: BridgeConfig) -> None:
+        self.config = config
+        self.sim = Simulation(config.sim)
+        self.hub = HubProcess()
+        self.bus: VirtualCanBus | None = None
+        self.imu_port: PtyPort | None = None
+        self.rtk_port: PtyPort | None = None
+        self.endpoints: dict[str, Any] = {}
+        self.overruns = 0
+        self.idle_bursts = 0  # wall-clock heartbeat bursts sent while lockstep waited
+        self._warned_at = -1e9
+        self._stop = False
+        self._wall_start = 0.0
+
+    # -- lifecycle -----------------------------------------------------------------------
+
+    def start(self) -> dict[str, Any]:
+        """Start the hub, connect, open the ptys, write the endpoints; return them."""
+        try:
+            channel = self.hub.start()
+            self.bus = VirtualCanBus(channel)
+            self.imu_port = PtyPort("imu")
+            self.rtk_port = PtyPort("rtk")
+        except (HubStartError, can.CanError, OSError) as exc:
+            raise BridgeError(f"cannot start the simulator: {exc}") from exc
+        c, s = self.config, self.config.sim
+        rate: float | int = int(s.rate_hz) if float(s.rate_hz).is_integer() else s.rate_hz
+        self.endpoints = {
+            "can": {"interface": self.hub.interface, "channel": channel},
+            "imu": {"port": self.imu_port.path, "baud": IMU_BAUD},
+            "rtk": {"port": self.rtk_port.path, "baud": RTK_BAUD},
+            "clock": c.clock, "rate_hz": rate, "drives": sorted(self.sim.drives),
+            "pid": os.getpid(), "hub_pid": self.hub.pid, "seed": s.seed, "course": s.course,
+            "speedup": c.speedup,
+        }
+        if c.endpoints_path is not None:
+            try:
+                write_atomically(c.endpoints_path, json.dumps(self.endpoints) + "\n")
+            except OSError as exc:
+                raise BridgeError(f"cannot write endpoints file {c.endpoints_path}: "
+                                  f"{exc.strerror}") from exc
+        LOG.info("simulator ready: %s clock at %s Hz, CAN %s, IMU %s, RTK %s", c.clock, rate,
+                 channel, self.imu_port.path, self.rtk_port.path)
+        return self.endpoints
+
+    def request_stop(self) -> None:
+        """Ask the loop to return (safe from a signal handler)."""
+        self._stop = True
+
+    def close(self) -> None:
+        """Disconnect, stop the hub child, close the ptys (the endpoints file is kept)."""
+        if self.bus is not None:
+            with contextlib.suppress(Exception):
+                self.bus.shutdown()
+            self.bus = None
+        status = self.hub.stop()
+        if status is not None:
+            LOG.info("vcan hub stopped (exit status %s)", status)
+        for port in (self.imu_port, self.rtk_port):
+            if port is not None:
+                port.close()
+
+    def __enter__(self) -> Bridge:
+        self.start()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def summary(self) -> dict[str, Any]:
+        """Counters of the run (JSON-friendly)."""
+        wall = time.monotonic() - self._wall_start if self._wall_start else 0.0
+        out = self.sim.summary()
+        out.update(wall_s=round(wall, 3), overruns=self.overruns, idle_bursts=self.idle_bursts)
+        for name, port in (("imu_pty", self.imu_port), ("rtk_pty", self.rtk_port)):
+            if port is not None:
+                out[name] = asdict(port.stats)
+        return out
+
+    # -- loops ---------------------------------------------------------------------------
+
+    def run(self) -> None:
+        """Serve until :meth:`request_stop`, the duration, or a lost hub (BridgeError)."""
+        if self.bus is None:
+            raise BridgeError("start() the bridge before run()")
+        self._wall_start = time.monotonic()
+        try:
+            if self.config.clock == "realtime":
+                self._run_realtime()
+            else:
+                self._run_lockstep()
+        except can.CanOperationError as exc:
+            raise BridgeError(f"lost the virtual CAN bus: {exc}") from exc
+
+    def _done(self) -> bool:
+        d = self.config.duration_s
+        return self._stop or (d is not None and self.sim.time_s >= d - 1e-9)
+
+    def _run_realtime(self) -> None:
+        wall_dt = self.sim.dt_s / (self.config.speedup or 1.0)
+        anchor, steps = time.monotonic(), 0
+        while not self._done():
+            deadline = anchor + (steps + 1) * wall_dt
+            self._serve_until(deadline)
+            if self._stop:
+                break
+            self._step()
+            steps += 1
+            now = time.monotonic()
+            if now - deadline > MAX_LAG_S:
+                self.overruns += 1
+                if now - self._warned_at > 5.0:
+                    self._warned_at = now
+                    LOG.warning("realtime loop %.0f ms behind (too fast a --speedup for this "
+                                "CPU?): re-anchoring, %d times so far", (now - deadline) * 1e3,
+                                self.overruns)
+                anchor, steps = now, 0
+
+    def _serve_until(self, deadline: float) -> None:
+        bus = self.bus
+        assert bus is not None
+        while not self._stop:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return
+            msg = bus.recv(left)
+            if msg is not None:
+                self._receive(msg)
+
+    def _run_lockstep(self) -> None:
+        bus = self.bus
+        assert bus is not None
+        idle_s = self.config.idle_heartbeat_s
+        speedup = self.config.speedup
+        next_heartbeat = time.monotonic()
+        next_step_wall = 0.0
+        while not self._done():
+            now = time.monotonic()
+            if now >= next_heartbeat:
+                self._send(self.sim.idle_heartbeats())
+                self.idle_bursts += 1
+                next_heartbeat = now + idle_s
+                self._poll_ptys()
+            msg = bus.recv(max(0.0, min(next_heartbeat - now, 0.1)))
+            if msg is None or not self._receive(msg):
+                continue
+            if speedup is not None:
+                now = time.monotonic()
+                next_step_wall = max(next_step_wall, now)
+                if next_step_wall > now:
+                    time.sleep(next_step_wall - now)
+                next_step_wall += self.sim.dt_s / speedup
+            self._step()
+            next_heartbeat = time.monotonic() + idle_s
+
+    def _receive(self, msg: can.Message) -> bool:
+        """Hand a bus frame to the simulation, send its answers; True if it is a lockstep tick."""
+        if msg.is_error_frame:
+            return False
+        frame = Frame(msg.arbitration_id, bytes(msg.data), msg.is_remote_frame,
+                      msg.is_extended_id)
+        answers, advances = self.sim.receive(frame)
+        self._send(answers)
+        return advances
+
+    def _step(self) -> None:
+        out: StepOutput = self.sim.step()
+        assert self.imu_port is not None and self.rtk_port is not None
+        for packet in out.imu:
+            self.imu_port.write_message(packet)
+        for epoch in out.rtk:
+            self.rtk_port.write_message(epoch)
+        self._send(out.frames)
+        if self.sim.step_index % INPUT_POLL_STEPS == 0:
+            self._poll_ptys()
+
+    def _poll_ptys(self) -> None:
+        """Retry backlogged output, take what readers wrote (IMU commands get answers)."""
+        assert self.imu_port is not None and self.rtk_port is not None
+        for port in (self.imu_port, self.rtk_port):
+            if port.backlog_bytes:
+                port.flush()
+        data = self.imu_port.read_input()
+        if data:
+            for reply in self.sim.imu.feed_input(data):
+                self.imu_port.write_message(reply)
+        self.rtk_port.read_input()  # a BD982 ignores what we do not emulate: just drain it
+
+    def _send(self, frames: list[Frame]) -> None:
+        bus = self.bus
+        assert bus is not None
+        for f in frames:
+            bus.send(can.Message(arbitration_id=f.arbitration_id, data=f.data,
+                                 is_extended_id=False), timeout=1.0)
