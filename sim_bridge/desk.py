@@ -45,15 +45,6 @@ class DeskSetup:
     height_scale: float = 1.0
 
 
-def make_course(name: str, height_scale: float = 1.0) -> Course:
-    """The named course: "paper" (D1-D3 of paper-notes section 7) or "flat"."""
-    if name == "paper":
-        return Course.paper(height_scale=height_scale)
-    if name == "flat":
-        return Course.flat()
-    raise ValueError(f"unknown course {name!r}: choose 'paper' or 'flat'")
-
-
 def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> DeskRun:
     """Run experiment ``setup.experiment`` (``x_d = v t`` from rest) and compute its indicators.
 
@@ -62,7 +53,7 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
     150 deg is declared lost and the run stops there (reported as not converged)."""
     setup = setup or DeskSetup()
     exp = EXPERIMENTS[setup.experiment]
-    course = make_course(setup.course, setup.height_scale)
+    course = Course.named(setup.course, setup.height_scale)
     plant = Plant(setup.plant_params, course)
     state = plant.reset()
     controller.reset()

@@ -29,17 +29,6 @@ SHORT_AXIS_NODE = 1
 COURSES = ("paper", "flat")
 
 
-def make_course(name: str) -> Course:
-    """The named course (same names as :func:`sim_bridge.desk.make_course`, which is not
-    imported here: it pulls in the controllers and the analysis code, which the simulator
-    service must not depend on)."""
-    if name == "paper":
-        return Course.paper()
-    if name == "flat":
-        return Course.flat()
-    raise ValueError(f"unknown course {name!r}: choose 'paper' or 'flat'")
-
-
 @dataclass(frozen=True, slots=True)
 class SimConfig:
     """What to simulate. ``drives`` None: nodes 0 (long axis, drives the plant) and 1 (short
@@ -100,7 +89,7 @@ class Simulation:
         self.dt_s = 1.0 / config.rate_hz
         self.stats = SimStats()
         self.step_index = 0
-        self.plant = Plant(config.plant, make_course(config.course))
+        self.plant = Plant(config.plant, Course.named(config.course))
         state = self.plant.reset()
         self.history = MotionHistory(state, 0.0)
         self.battery = Battery(config.battery)

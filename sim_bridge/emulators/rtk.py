@@ -3,7 +3,7 @@
 Epoch ``k`` describes the antenna at ``t_k = k / rate_hz`` (GGA/GST carry that time as UTC)
 and is emitted ``latency_s`` later (25 ms). Position: the plant's ``x`` along the course's
 forward axis (the robot's local x) and its centre height, converted to latitude/longitude
-from a :class:`~sim_bridge.emulators.geo.GeoOrigin`. Noise per axis is Gaussian (white, or
+from a :class:`~onboard.geo.GeoOrigin`. Noise per axis is Gaussian (white, or
 Gauss-Markov with ``noise_tau_s``) with the sigma of the current fix: RTK fixed 8 mm
 horizontal / 15 mm vertical (BD982 data sheet), float 0.25 / 0.40 m, single 1.2 / 2.0 m;
 GST reports exactly those sigmas.
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from onboard.geo import GeoOrigin
 from onboard.protocols import nmea
 from onboard.protocols.nmea import FixQuality
-from sim_bridge.emulators.geo import GeoOrigin
 from sim_bridge.emulators.motion import MotionHistory
 from sim_bridge.emulators.noise import GaussMarkov, NormalSource
 from sim_bridge.emulators.windows import Window, inside

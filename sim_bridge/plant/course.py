@@ -51,6 +51,15 @@ class Course:
         return f"Course({self.name!r}, features={[f.name for f in self.features]})"
 
     @classmethod
+    def named(cls, name: str, height_scale: float = 1.0) -> Course:
+        """The course called ``name``: "paper" (D1-D3, paper-notes section 7) or "flat"."""
+        if name == "paper":
+            return cls.paper(height_scale=height_scale)
+        if name == "flat":
+            return cls.flat()
+        raise ValueError(f"unknown course {name!r}: choose 'paper' or 'flat'")
+
+    @classmethod
     def flat(cls) -> Course:
         """Level hard floor at ``z = 0``."""
         floor = Surface("hard", ((-FAR_M, 0.0), (FAR_M, 0.0)))
