@@ -1,0 +1,38 @@
+"""Bring-up as a user does it: the simulator in one process, ``spherepilot-onboard probe`` (the
+real drivers) in another, meeting only on the virtual CAN bus and the serial ptys."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+
+def test_given_a_realtime_simulator_then_probe_finds_every_device(
+    serve: Callable[..., Any], tools: Any, tmp_path: Path
+) -> None:
+    endpoints = tmp_path / "endpoints.json"
+    serve("--realtime", "--course", "flat", "--endpoints", str(endpoints))
+    done = subprocess.run(
+        [sys.executable, "-m", "onboard", "probe", "--sim-endpoints", str(endpoints),
+         "--seconds", "3", "--json"],
+        capture_output=True, text=True, timeout=60, env=tools.env(), check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    drives = {d["node_id"]: d for d in report["drives"]}
+    assert set(drives) == {0, 1}
+    for drive in drives.values():
+        assert drive["found"] is True
+        assert drive["axis_state"] == "IDLE"
+        assert 400.0 < drive["encoder_hz"] < 600.0
+        assert 7.0 < drive["heartbeat_hz"] < 13.0
+        assert 20.0 < drive["bus_voltage_v"] < 26.0
+    imu, rtk = report["imu"], report["rtk"]
+    assert imu["found"] is True and 300.0 < imu["rate_hz"] < 500.0
+    assert imu["checksum_errors"] == 0
+    assert rtk["found"] is True and 15.0 < rtk["rate_hz"] < 25.0
+    assert rtk["checksum_errors"] == 0 and rtk["fix_quality"] == 4
