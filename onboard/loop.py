@@ -10,8 +10,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from onboard.clock import Clock
+from onboard.params import Param
 
 STATS_WINDOW = 2048  # ticks kept for the percentiles
+
+LOOP_PARAMS = (
+    Param("LOOP_RATE_HZ", 500.0, 50.0, 1000.0, "Hz", "Control loop rate (on the simulator's "
+          "lockstep clock the simulator's rate applies)", integer=True, reboot_required=True),
+)
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,6 +15,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
+from onboard.params import Param, ParamStore
+
 
 @dataclass(frozen=True, slots=True)
 class SafetyConfig:
@@ -27,6 +29,31 @@ class SafetyConfig:
     rtk_fix_min: int = 4
     loop_stall_s: float = 0.2
     drive_timeout_s: float = 0.3
+
+
+SAFETY_PARAMS = (
+    Param("SPD_MAX", 8.0, 0.1, 12.0, "m/s", "Speed limit: setpoints above it are refused and a "
+          "faster robot is put in HOLD"),
+    Param("LEAN_MAX", 75.0, 10.0, 120.0, "deg", "Pendulum angle beyond which the robot is put "
+          "in HOLD"),
+    Param("FS_GCS_ENABLE", 1.0, 0.0, 1.0, "", "GCS failsafe: 0 off, 1 HOLD when the GCS "
+          "heartbeat is lost", integer=True),
+    Param("FS_GCS_TIMEOUT", 5.0, 1.0, 120.0, "s", "GCS heartbeat silence that triggers the "
+          "GCS failsafe"),
+    Param("ARM_RTK_MIN", 4.0, 0.0, 5.0, "", "Lowest GGA fix quality that allows arming "
+          "(4 RTK fixed, 5 float, 1 single, 0 none)", integer=True),
+)
+
+
+def safety_config(store: ParamStore) -> SafetyConfig:
+    """The safety settings now in force in ``store``."""
+    return SafetyConfig(
+        speed_max_m_s=store.get("SPD_MAX"),
+        lean_max_rad=math.radians(store.get("LEAN_MAX")),
+        gcs_failsafe_enabled=store.get("FS_GCS_ENABLE") >= 1.0,
+        gcs_timeout_s=store.get("FS_GCS_TIMEOUT"),
+        rtk_fix_min=int(store.get("ARM_RTK_MIN")),
+    )
 
 
 @dataclass(frozen=True, slots=True)

@@ -86,6 +86,8 @@ def _experiment(args: argparse.Namespace) -> int:
         course=args.course,
         rate_hz=args.rate_hz,
         band=Band(args.eps_x, args.hold),
+        sensors=args.sensors,
+        seed=args.seed,
     )
     run = run_experiment(controller, setup)
     report = dict(run.report)
@@ -118,13 +120,18 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--json", action="store_true", help="print the indicator JSON only")
     exp.add_argument(
         "--seed", type=int, default=0,
-        help="random seed (recorded; ideal sensors and a deterministic plant use no randomness)",
+        help="seed of the emulated sensors' noise (noisy sensing; the plant is deterministic)",
     )
     exp.add_argument("--preset", help="built-in gains (e.g. default, paper, paper-printed)")
     exp.add_argument("--gains", help="a gains TOML file (as written by 'tune')")
     exp.add_argument("--fractional", choices=("cfe", "oustaloup", "gl"))
     exp.add_argument("--gravity-factor", type=float, choices=(1.0, 2.0))
     exp.add_argument("--course", choices=("paper", "flat"), default="paper")
+    exp.add_argument(
+        "--sensors", choices=("ideal", "noisy"), default="ideal",
+        help="ideal: the controller sees the true state; noisy: emulated drives, IMU and RTK "
+             "through the onboard Kalman filter",
+    )
     exp.add_argument("--plot", metavar="FILE.png")
     exp.add_argument("--rate-hz", type=float, default=500.0, help="control rate (default 500)")
     exp.add_argument("--eps-x", type=float, default=0.05, help="convergence band (m)")

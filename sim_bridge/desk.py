@@ -1,8 +1,10 @@
-"""Desk experiments: a controller wired to the simulated plant in-process (no sockets, no clocks).
+"""Desk experiments: a controller wired to the simulated robot in-process (no sockets, no
+clocks).
 
-The composition root for in-process runs: the plant and course of :mod:`sim_bridge.plant`, a
-controller of :mod:`onboard.control`, and the indicators of :mod:`ground.analysis.metrics`.
-Sensors are ideal here (the controller sees the true planar state).
+The composition root for in-process runs: a rig of :mod:`sim_bridge.desk_rigs` (the plant with
+ideal sensing, or the emulated robot seen through the onboard Kalman filter), a controller of
+:mod:`onboard.control`, and the indicators of :mod:`ground.analysis.metrics`, always computed on
+the TRUE motion.
 """
 
 from __future__ import annotations
@@ -16,8 +18,10 @@ import numpy as np
 from ground.analysis.metrics import EXPERIMENTS, Band, Trace, indicators
 from onboard.control.base import Controller
 from onboard.model import NominalModel
-from onboard.msgs import PlanarState, Reference
-from sim_bridge.plant import Course, Plant, PlantParams
+from onboard.msgs import Reference
+from sim_bridge.desk_rigs import IdealRig, Rig, SensedRig
+from sim_bridge.plant import Course, PlantParams
+from sim_bridge.simulation import SimConfig
 
 LOST_PHI_RAD = math.radians(150.0)
 
@@ -43,6 +47,23 @@ class DeskSetup:
     band: Band = field(default_factory=Band)
     plant_params: PlantParams = field(default_factory=PlantParams)
     height_scale: float = 1.0
+    sensors: str = "ideal"
+    """"ideal" (true state) or "noisy" (emulated devices + the onboard estimator)."""
+    seed: int = 0
+    """Seeds the emulated sensors' noise (noisy sensing only)."""
+
+
+def make_rig(setup: DeskSetup, course: Course) -> Rig:
+    """The rig for ``setup.sensors``."""
+    if setup.sensors == "ideal":
+        return IdealRig(setup.plant_params, course)
+    if setup.sensors == "noisy":
+        if setup.height_scale != 1.0:
+            raise ValueError("noisy sensing runs the paper's course at its nominal heights")
+        config = SimConfig(rate_hz=setup.rate_hz, course=setup.course, seed=setup.seed,
+                           plant=setup.plant_params)
+        return SensedRig(config)
+    raise ValueError(f"unknown sensors {setup.sensors!r}: choose 'ideal' or 'noisy'")
 
 
 def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> DeskRun:
@@ -54,13 +75,13 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
     setup = setup or DeskSetup()
     exp = EXPERIMENTS[setup.experiment]
     course = Course.named(setup.course, setup.height_scale)
-    plant = Plant(setup.plant_params, course)
-    state = plant.reset()
+    rig = make_rig(setup, course)
     controller.reset()
     dt_s = 1.0 / setup.rate_hz
     n = int(round(exp.duration_s * setup.rate_hz))
     speed = exp.speed_mps
     phi_ref = NominalModel().balance_angle_rad(speed)
+    x0_m = rig.observe().x_m
     t = np.zeros(n)
     x = np.zeros(n)
     xd = np.zeros(n)
@@ -72,20 +93,21 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
     count = n
     for k in range(n):
         time_s = k * dt_s
-        planar = PlanarState(state.x_m, state.xd_m_s, state.phi_rad, state.phid_rad_s)
-        tau, diag = controller.step(planar, Reference(speed * time_s, speed, 0.0), dt_s)
+        reference = Reference(x0_m + speed * time_s, speed, 0.0)
+        tau, diag = controller.step(rig.observe(), reference, dt_s)
+        state = rig.truth()
         t[k], x[k], xd[k], phi[k], torque[k] = time_s, state.x_m, state.xd_m_s, state.phi_rad, tau
         diag_rows.append(diag)
         if not math.isfinite(state.phi_rad) or abs(state.phi_rad) > LOST_PHI_RAD:
             lost, count = True, k + 1
             break
-        state = plant.step(tau, dt_s)
+        rig.apply(tau, dt_s)
     wall_s = time.perf_counter() - started
     t, x, xd, phi, torque = t[:count], x[:count], xd[:count], phi[:count], torque[:count]
     trace = Trace(
         t_s=t,
         x_m=x,
-        x_ref_m=speed * t,
+        x_ref_m=x0_m + speed * t,
         phi_rad=phi,
         phi_ref_rad=np.full(count, phi_ref),
         torque_nm=torque,
@@ -105,6 +127,7 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
             "rate_hz": setup.rate_hz,
             "lost": lost,
             "feature_reached_s": reached,
+            "sensors": setup.sensors,
         },
     )
     if lost:

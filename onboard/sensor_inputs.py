@@ -1,0 +1,82 @@
+"""Decoded sensor messages -> estimator updates: mounting signs, the test-field frame, latency.
+
+Shared by the vehicle (which takes the messages from its drivers) and the in-process noisy desk
+run (which decodes the emulators' bytes itself), so both fuse exactly the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from onboard.config import Mounting
+from onboard.estimation import PlanarEstimator
+from onboard.geo import GeoOrigin
+from onboard.protocols.nmea import Gga, Gst, Vtg
+from onboard.protocols.xbus import ImuSample
+
+# sigma of a fix by GGA quality when no GST came with it (m): none, single, DGPS, -, RTK fixed,
+# RTK float
+_SIGMA_BY_QUALITY_M = {1: 1.5, 2: 0.5, 4: 0.01, 5: 0.3}
+
+
+@dataclass(frozen=True, slots=True)
+class RtkPoint:
+    """An RTK fix in the test-field frame."""
+
+    x_m: float
+    speed_m_s: float | None
+    sigma_m: float
+    fix_quality: int
+
+
+class SensorInputs:
+    """Feeds a :class:`PlanarEstimator` from decoded messages."""
+
+    def __init__(self, estimator: PlanarEstimator, origin: GeoOrigin, mounting: Mounting) -> None:
+        self.estimator = estimator
+        self.origin = origin
+        self.mounting = mounting
+        heading = math.radians(origin.heading_deg)
+        self._forward = (math.cos(heading), math.sin(heading))  # (north, east) of local +x
+
+    def encoder(self, t_s: float, pos_rad: float, vel_rad_s: float) -> None:
+        """Drive 0's relative angle ``theta + phi`` (motor shaft, rad) and rate."""
+        self.estimator.update_encoder(t_s, pos_rad, vel_rad_s)
+
+    def imu(self, t_s: float, sample: ImuSample) -> None:
+        """Pitch and pitch rate of the frame (= ``phi``, ``phid`` with the mounting sign)."""
+        if sample.euler is None:
+            return
+        sign = self.mounting.imu_pitch_sign
+        rate = None if sample.rate_of_turn_rad_s is None else sign * sample.rate_of_turn_rad_s.y
+        self.estimator.update_imu(t_s, sign * sample.euler.pitch_rad, rate)
+
+    def rtk_point(self, gga: Gga, vtg: Vtg | None, gst: Gst | None) -> RtkPoint | None:
+        """The fix along the course's forward axis, or None without a position."""
+        if gga.lat_deg is None or gga.lon_deg is None or int(gga.fix_quality) == 0:
+            return None
+        north, east = self.origin.from_lat_lon(gga.lat_deg, gga.lon_deg)
+        x_m = north * self._forward[0] + east * self._forward[1]
+        speed = None
+        if vtg is not None and vtg.speed_m_s is not None and vtg.course_true_rad is not None:
+            course = vtg.course_true_rad
+            speed = vtg.speed_m_s * (
+                math.cos(course) * self._forward[0] + math.sin(course) * self._forward[1]
+            )
+        sigma = None
+        if gst is not None and gst.lat_sigma_m is not None and gst.lon_sigma_m is not None:
+            sigma = math.hypot(gst.lat_sigma_m, gst.lon_sigma_m) / math.sqrt(2.0)
+        quality = int(gga.fix_quality)
+        if sigma is None or not sigma > 0.0:
+            sigma = _SIGMA_BY_QUALITY_M.get(quality, 5.0)
+        return RtkPoint(x_m, speed, sigma, quality)
+
+    def rtk(self, received_at_s: float, gga: Gga, vtg: Vtg | None, gst: Gst | None) -> None:
+        """An RTK epoch received at ``received_at_s`` (vehicle time), measured ``rtk_delay_s``
+        earlier."""
+        point = self.rtk_point(gga, vtg, gst)
+        if point is None:
+            return
+        measured_at = received_at_s - self.mounting.rtk_delay_s
+        self.estimator.update_rtk(measured_at, point.x_m, point.speed_m_s, point.sigma_m)
