@@ -1,0 +1,441 @@
+"""Planar state estimator: an EKF on filterpy fusing drive encoder, IMU and RTK at their own rates.
+
+State ``s = [x, xd, phi, phid, d, b]`` (:mod:`.estimate`), process model with the torque
+command as input (:mod:`.process`), linear measurement models (:mod:`.measurements`). The
+encoder offset ``b`` is calibrated at the first encoder sample so that ``theta = x / R`` and
+then tracked: without it the encoder (0.15 mrad, i.e. 0.03 mm of position at 500 Hz) would pin
+``x`` to the first fix's error for ever and no RTK fix could correct it; with it, the encoder
+carries the relative motion and RTK the absolute position.
+
+Timing: every measurement carries its own time ``t_m``. Its innovation is taken against the
+estimate at ``t_m``: by first-order extrapolation ``s(t_m) = s - (t - t_m) s'`` when fresh
+(``t - t_m <= fresh_window_s``: encoder, IMU), from the state history otherwise (RTK, 25 ms
+old). The correction is applied NOW with the current covariance ("past innovation, present
+covariance": filterpy's update with ``z + H (s_now - s(t_m))``). That is exact when the error
+dynamics over the latency are the identity, which they nearly are for position over 25 ms
+(``x`` error <- ``xd`` error x 25 ms, with ``xd`` known to ~1 mm/s); PX4/EKF3's delayed fusion
+horizon with an output predictor would replay the model 12 steps per tick, too costly here.
+The same correction is added to the history, so a later fix is not compared against an
+estimate that misses it.
+
+Gating: ``NIS = y' S^-1 y <= chi2.ppf(p, dof)`` per sensor, else the state is left untouched.
+Position resets (:mod:`.resets`): ``x`` from the fix, its covariance to the fix's, the ``d``
+covariance to its initial value, and the encoder offset re-anchored so odometry is continuous.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from .delay import StateHistory
+from .estimate import (
+    IB,
+    ID,
+    IPHI,
+    IX,
+    IXD,
+    STATE_DIM,
+    Estimate,
+    EstimatorHealth,
+    Fusion,
+    SensorStats,
+)
+from .gating import InnovationMonitor
+from .measurements import Measurement, inv_small, measurement_models, valid
+from .params import EstimatorParams
+from .process import ProcessModel
+from .resets import RtkSupervisor
+
+SENSORS = ("encoder", "imu", "rtk", "rtk_speed")
+_SYMMETRISE_EVERY = 512
+
+
+class PlanarEstimator:
+    """Multi-rate EKF for the planar state of a pendulum-driven sphere (pure: no I/O, no clock).
+
+    Per loop tick: ``predict(t, torque)`` then any ``update_*`` whose samples arrived, then
+    ``estimate()``. Times are seconds on the loop's clock; measurements carry their own time.
+    """
+
+    def __init__(self, params: EstimatorParams | None = None) -> None:
+        p = self.params = params or EstimatorParams()
+        self._process = ProcessModel(p)
+        self._kf = KalmanFilter(dim_x=STATE_DIM, dim_z=2)
+        self._kf.inv = inv_small
+        self._history = StateHistory(p.history_samples, STATE_DIM)
+        self._models = measurement_models(p)
+        self._radius_m = p.robot.radius_m
+        self.reset()
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget everything; wait for the first IMU and RTK samples to initialise."""
+        p = self.params
+        self._t: float | None = None
+        self._tau = 0.0
+        self._initialised = False
+        self._calibrated = False
+        self._xs = [0.0] * STATE_DIM
+        self._xdot = [0.0] * STATE_DIM
+        self._pending_imu: tuple[float, float, float | None] | None = None
+        self._pending_rtk: tuple[float, float, float | None, float] | None = None
+        self._history.clear()
+        self._process.refresh_jacobian()
+        probs = (p.encoder_gate_prob, p.imu_gate_prob, p.rtk_gate_prob, p.rtk_gate_prob)
+        self._mon = {
+            name: InnovationMonitor(prob, p.nis_recent_samples, p.nis_cap_factor)
+            for name, prob in zip(SENSORS, probs, strict=True)
+        }
+        self._last: dict[str, float | None] = {"encoder": None, "imu": None, "rtk": None}
+        self._rtk = RtkSupervisor(p.rtk_outage_reset_s, p.rtk_jump_reset_s)
+        self._invalid_inputs = 0
+        self._predicts = 0
+
+    @property
+    def time_s(self) -> float | None:
+        """Filter time (last prediction), None before the first."""
+        return self._t
+
+    @property
+    def invalid_inputs(self) -> int:
+        """Non-finite or backward ``predict`` times, non-finite torques, loop stalls."""
+        return self._invalid_inputs
+
+    # --- prediction --------------------------------------------------------------------------
+    def predict(self, t_s: float, torque_nm: float) -> None:
+        """Propagate to ``t_s`` with ``torque_nm`` held since the previous call (the command
+        written last tick), clamped to the motor's limit. A NaN torque is replaced by the last
+        valid one; a non-finite or backward time is skipped; both are counted."""
+        t_s, torque_nm = float(t_s), float(torque_nm)  # numpy scalars would slow all below
+        p = self.params
+        if not math.isfinite(torque_nm):
+            self._invalid_inputs += 1
+            torque_nm = self._tau
+        limit = p.robot.torque_limit_nm
+        torque_nm = limit if torque_nm > limit else (-limit if torque_nm < -limit else torque_nm)
+        if not math.isfinite(t_s):
+            self._invalid_inputs += 1
+            return
+        self._tau = torque_nm
+        if self._t is None or not self._initialised:
+            if self._t is None or t_s > self._t:
+                self._t = t_s
+            return
+        dt = t_s - self._t
+        if dt <= 0.0:
+            self._invalid_inputs += dt < 0.0
+            return
+        self._history.push(self._t, self._xs)
+        if dt > p.max_predict_gap_s:
+            self._invalid_inputs += 1
+            dt = p.max_predict_gap_s
+        n = 1 if dt <= p.max_predict_step_s else math.ceil(dt / p.max_predict_step_s)
+        h = dt / n
+        kf, proc = self._kf, self._process
+        xs, xdot = self._xs, self._xdot
+        for _ in range(n):
+            xs, xdot = proc.step(xs, torque_nm, h)
+            kf.predict(F=proc.F, Q=proc.Q)  # P = F P F' + Q; the mean is the model's
+        kf.x = kf.x_prior = np.array(xs).reshape(STATE_DIM, 1)
+        self._xs, self._xdot, self._t = xs, xdot, t_s
+        self._predicts += 1
+        if self._predicts % _SYMMETRISE_EVERY == 0:
+            kf.P = 0.5 * (kf.P + kf.P.T)
+
+    # --- measurements ------------------------------------------------------------------------
+    def update_encoder(
+        self, measured_at_s: float, angle_rad: float, rate_rad_s: float | None = None
+    ) -> Fusion:
+        """Fuse the drive encoder: relative angle ``theta + phi`` (multi-turn, rad, mounting
+        sign and offset included) and optionally its rate (rad/s)."""
+        mon = self._mon["encoder"]
+        t_m, angle = float(measured_at_s), float(angle_rad)
+        rate = None if rate_rad_s is None else float(rate_rad_s)
+        if not (math.isfinite(t_m) and valid(angle) and (rate is None or valid(rate))):
+            mon.invalid += 1
+            return Fusion.INVALID
+        if not self._initialised:
+            mon.ignored += 1
+            return Fusion.IGNORED
+        if not self._calibrated:
+            past = self._state_at(t_m)
+            if past is None:
+                mon.ignored += 1
+                return Fusion.IGNORED
+            s, r, xs = self.params.encoder_sign, self._radius_m, self._xs
+            # the reading referred to now: plus the motion s (dx/R + dphi) since it was taken
+            self._anchor_offset(angle + s * ((xs[IX] - past[IX]) / r + xs[IPHI] - past[IPHI]))
+            self._last["encoder"] = t_m
+            return Fusion.RESET
+        if rate is None:
+            res = self._fuse(mon, [angle], self._models["encoder_angle"], t_m)
+        else:
+            res = self._fuse(mon, [angle, rate], self._models["encoder"], t_m)
+        if res is Fusion.ACCEPTED:
+            self._last["encoder"] = t_m
+        return res
+
+    def update_imu(
+        self, measured_at_s: float, pitch_rad: float, rate_rad_s: float | None = None
+    ) -> Fusion:
+        """Fuse IMU pitch (= ``phi``, rad) and optionally the pitch rate (= ``phid``, rad/s)."""
+        mon = self._mon["imu"]
+        t_m, pitch = float(measured_at_s), float(pitch_rad)
+        rate = None if rate_rad_s is None else float(rate_rad_s)
+        if not (math.isfinite(t_m) and valid(pitch) and (rate is None or valid(rate))):
+            mon.invalid += 1
+            return Fusion.INVALID
+        if not self._initialised:
+            self._pending_imu = (t_m, pitch, rate)
+            return self._try_initialise()
+        if rate is None:
+            res = self._fuse(mon, [pitch], self._models["imu_pitch"], t_m)
+        else:
+            res = self._fuse(mon, [pitch, rate], self._models["imu"], t_m)
+        if res is Fusion.ACCEPTED:
+            self._last["imu"] = t_m
+        return res
+
+    def update_rtk(
+        self, measured_at_s: float, x_m: float, speed_m_s: float | None, sigma_m: float
+    ) -> Fusion:
+        """Fuse an RTK fix taken at ``measured_at_s``: position along the forward axis (m,
+        local frame), optional SIGNED forward speed (m/s) and the fix's 1-sigma (m).
+
+        Returns the position's result (``RESET`` for a reacquisition or a declared jump); the
+        speed is gated and counted on its own (``stats()["rtk_speed"]``)."""
+        p = self.params
+        mon = self._mon["rtk"]
+        t_m, x, sigma = float(measured_at_s), float(x_m), float(sigma_m)
+        speed = None if speed_m_s is None else float(speed_m_s)
+        ok = math.isfinite(t_m) and valid(x) and (speed is None or valid(speed))
+        if not (ok and 0.0 < sigma <= p.rtk_max_sigma_m):
+            mon.invalid += 1
+            return Fusion.INVALID
+        sigma = max(sigma, p.rtk_sigma_floor_m)
+        if not self._initialised:
+            self._pending_rtk = (t_m, x, speed, sigma)
+            return self._try_initialise()
+        good = sigma <= p.rtk_good_sigma_m
+        sup = self._rtk
+        if sup.reacquired(t_m, good):
+            res = self._reset_position(t_m, x, sigma)
+            sup.reacquire_resets += res is Fusion.RESET
+        else:
+            R = np.array([[sigma * sigma]])
+            res = self._fuse(mon, [x], self._models["rtk"], t_m, R)
+            if res is Fusion.REJECTED and sup.jumped(t_m, good):
+                res = self._reset_position(t_m, x, sigma)
+                sup.jump_resets += res is Fusion.RESET
+        if res is Fusion.ACCEPTED or res is Fusion.RESET:
+            sup.fused()
+            self._last["rtk"] = t_m
+        if speed is not None:
+            self._fuse(self._mon["rtk_speed"], [speed], self._models["rtk_speed"], t_m)
+        return res
+
+    # --- outputs -----------------------------------------------------------------------------
+    def estimate(self) -> Estimate:
+        """The current estimate (NaN values and infinite sigmas before initialisation)."""
+        variances = self._kf.P.diagonal().tolist()
+        health = self._health(variances)
+        t = math.nan if self._t is None else self._t
+        if not self._initialised:
+            nan, inf = math.nan, math.inf
+            return Estimate(t, nan, nan, nan, nan, nan, (inf,) * 5, nan, inf, health)
+        x, v, phi, w, d, b = self._xs
+        sx, sv, sp, sw, sd, sb = (math.sqrt(q) if q > 0.0 else 0.0 for q in variances)
+        return Estimate(t, x, v, phi, w, d, (sx, sv, sp, sw, sd), b, sb, health)
+
+    def health(self) -> EstimatorHealth:
+        """Flags and counters now (see :class:`EstimatorHealth`)."""
+        return self._health(self._kf.P.diagonal().tolist())
+
+    def stats(self) -> dict[str, SensorStats]:
+        """Per-stream counters and NIS statistics: encoder, imu, rtk (position), rtk_speed."""
+        return {name: mon.stats() for name, mon in self._mon.items()}
+
+    # --- internals ---------------------------------------------------------------------------
+    def _health(self, var: list[float]) -> EstimatorHealth:
+        p, last, sup = self.params, self._last, self._rtk
+        t = math.nan if self._t is None else self._t
+        enc, imu, rtk = last["encoder"], last["imu"], last["rtk"]
+        init = self._initialised
+        finite = math.isfinite(sum(self._xs) + sum(var)) and min(var) >= 0.0
+        diverged = init and (
+            not finite
+            or var[IXD] > p.diverged_sigma_xd_m_s**2
+            or var[IPHI] > p.diverged_sigma_phi_rad**2
+            or self._mon["imu"].recent_per_dof() > p.diverged_nis_per_dof
+            or self._mon["encoder"].recent_per_dof() > p.diverged_nis_per_dof
+        )
+        rtk_ok = init and rtk is not None and t - rtk <= p.rtk_timeout_s
+        ready = (
+            init and self._calibrated and not diverged
+            and var[IX] < p.ready_sigma_x_m**2 and var[IXD] < p.ready_sigma_xd_m_s**2
+            and var[IPHI] < p.ready_sigma_phi_rad**2 and var[ID] < p.ready_sigma_d_m_s2**2
+        )  # fmt: skip
+        return EstimatorHealth(
+            initialised=init,
+            encoder_calibrated=self._calibrated,
+            ready=ready,
+            rtk_ok=rtk_ok,
+            imu_ok=init and imu is not None and t - imu <= p.imu_timeout_s,
+            encoder_ok=init and enc is not None and t - enc <= p.encoder_timeout_s,
+            dead_reckoning=init and not rtk_ok,
+            diverged=diverged,
+            last_encoder_s=enc,
+            last_imu_s=imu,
+            last_rtk_s=rtk,
+            rtk_rejecting_s=sup.rejecting_s(t) if self._t is not None else 0.0,
+            rtk_reacquire_resets=sup.reacquire_resets,
+            rtk_jump_resets=sup.jump_resets,
+        )
+
+    def _state_at(self, t_m: float) -> list[float] | None:
+        """The estimate at ``t_m``: extrapolated when fresh, from the history when older, None
+        when from the future or older than the history."""
+        t = self._t if self._t is not None else t_m
+        age = t - t_m
+        p = self.params
+        if age < -p.max_future_s:
+            return None
+        if age <= p.fresh_window_s:
+            return [a - age * q for a, q in zip(self._xs, self._xdot, strict=True)]
+        return self._history.at(t_m, t, self._xs)
+
+    def _fuse(
+        self, mon: InnovationMonitor, z: list[float], model: Measurement, t_m: float,
+        R: np.ndarray | None = None,
+    ) -> Fusion:  # fmt: skip
+        """Gate ``z`` (taken at ``t_m``) and fuse it with filterpy's update."""
+        p = self.params
+        t = self._t if self._t is not None else t_m
+        age = t - t_m
+        xs = self._xs
+        if age < -p.max_future_s:
+            mon.ignored += 1
+            return Fusion.IGNORED
+        delayed = age > p.fresh_window_s
+        if delayed:
+            past = self._history.at(t_m, t, xs)
+            if past is None:
+                mon.ignored += 1
+                return Fusion.IGNORED
+            dx = [a - b for a, b in zip(xs, past, strict=True)]
+        else:
+            dx = [age * q for q in self._xdot]
+        # z + H (s_now - s(t_m)): the innovation against the estimate at t_m
+        zs = []
+        for zi, row in zip(z, model.rows, strict=True):
+            for j, c in row:
+                zi += c * dx[j]
+            zs.append(zi)
+        kf = self._kf
+        x0, P0 = kf.x, kf.P  # filterpy rebinds x and P: keeping them is the rollback
+        R = model.R if R is None else R
+        dof = len(zs)
+        if dof == 1:
+            kf.update(zs[0], R, model.H)
+            y = float(kf.y[0, 0])
+            nis = y * y * float(kf.SI[0, 0])
+        else:
+            kf.update(np.array(zs).reshape(dof, 1), R, model.H)
+            y0, y1 = kf.y[:, 0].tolist()
+            (a, b), (c, d) = kf.SI.tolist()
+            nis = y0 * (a * y0 + b * y1) + y1 * (c * y0 + d * y1)
+        new = kf.x[:, 0].tolist()
+        finite = math.isfinite(sum(new) + sum(kf.P.diagonal().tolist()))
+        if not (nis <= mon.gates[dof] and finite):  # a NaN nis fails too
+            kf.x, kf.P = x0, P0
+            if finite and math.isfinite(nis):
+                mon.record(nis, dof, False)
+                return Fusion.REJECTED
+            mon.invalid += 1
+            return Fusion.INVALID
+        mon.record(nis, dof, True)
+        if delayed:
+            self._history.shift([a - b for a, b in zip(new, xs, strict=True)])
+        self._xs = new
+        return Fusion.ACCEPTED
+
+    def _try_initialise(self) -> Fusion:
+        """Initialise from the held IMU and RTK samples once both exist (each referred to the
+        filter time with its own rate)."""
+        if self._pending_imu is None or self._pending_rtk is None:
+            return Fusion.HELD
+        p = self.params
+        t_i, pitch, rate = self._pending_imu
+        t_r, x_m, speed, sigma = self._pending_rtk
+        t0 = self._t if self._t is not None else max(t_i, t_r)
+        w = 0.0 if rate is None else rate
+        v = 0.0 if speed is None else speed
+        sv = p.init_sigma_xd_m_s if speed is None else p.rtk_speed_sigma_m_s
+        sw = p.init_sigma_phid_rad_s if rate is None else p.imu_rate_sigma_rad_s
+        lag = max(0.0, t0 - t_r)
+        self._xs = [x_m + lag * v, v, pitch + (t0 - t_i) * w, w, 0.0, 0.0]
+        kf = self._kf
+        kf.x = np.array(self._xs).reshape(STATE_DIM, 1)
+        kf.P = np.diag([sigma**2 + (lag * sv) ** 2, sv**2, p.imu_pitch_sigma_rad**2, sw**2,
+                        p.init_sigma_d_m_s2**2, 0.0])  # fmt: skip
+        self._xdot = self._process.derivative(self._xs, self._tau)
+        self._t = t0
+        self._initialised = True
+        self._calibrated = False
+        self._rtk.start(t_r)
+        self._last["rtk"], self._last["imu"] = t_r, t_i
+        self._history.clear()
+        self._pending_imu = self._pending_rtk = None
+        return Fusion.RESET
+
+    def _anchor_offset(self, reading_rad: float) -> None:
+        """Set ``b`` so that the encoder reading (referred to now) equals ``s (x/R + phi) + b``:
+        ``b = z - s (x/R + phi)`` with that expression's covariance, ``J = [-s/R, 0, -s, 0, 0,
+        0]``: ``P_bb = J P J' + sigma_enc^2``, ``P_b* = J P``."""
+        s, r = self.params.encoder_sign, self._radius_m
+        xs = self._xs
+        xs[IB] = reading_rad - s * (xs[IX] / r + xs[IPHI])
+        P = self._kf.P.copy()
+        P[IB, :] = 0.0
+        P[:, IB] = 0.0
+        J = np.zeros(STATE_DIM)
+        J[IX], J[IPHI] = -s / r, -s
+        PJ = P @ J
+        P[IB, :] = PJ
+        P[:, IB] = PJ
+        P[IB, IB] = float(J @ PJ) + self.params.encoder_angle_sigma_rad**2
+        self._kf.P = P
+        self._kf.x = np.array(xs).reshape(STATE_DIM, 1)
+        self._calibrated = True
+
+    def _reset_position(self, t_m: float, x_m: float, sigma_m: float) -> Fusion:
+        """Reset ``x`` to the fix (referred to now through the history), its covariance to the
+        fix's (cross terms zero), the ``d`` covariance to its initial value; re-anchor the
+        encoder offset so the odometry reading ``s (x/R + phi) + b`` is unchanged."""
+        past = self._state_at(t_m)
+        if past is None:
+            self._mon["rtk"].ignored += 1
+            return Fusion.IGNORED
+        xs = self._xs
+        s, r = self.params.encoder_sign, self._radius_m
+        reading = s * (xs[IX] / r + xs[IPHI]) + xs[IB]
+        new_x = x_m + (xs[IX] - past[IX])
+        delta = [0.0] * STATE_DIM
+        delta[IX] = new_x - xs[IX]
+        xs[IX] = new_x
+        P = self._kf.P.copy()
+        for i in (IX, ID):
+            P[i, :] = 0.0
+            P[:, i] = 0.0
+        P[IX, IX] = sigma_m * sigma_m
+        P[ID, ID] = self.params.init_sigma_d_m_s2**2
+        self._kf.P = P
+        if self._calibrated:
+            self._anchor_offset(reading)
+        else:
+            self._kf.x = np.array(xs).reshape(STATE_DIM, 1)
+        self._history.shift(delta)
+        return Fusion.RESET

@@ -1,0 +1,80 @@
+"""Measurement models (all linear, ``z = H s + v``, ``v ~ N(0, R)``) and input validation.
+
+With ``s = [x, xd, phi, phid, d, b]``, mounting sign ``s_e`` and shell radius ``R``::
+
+    encoder  angle  z = s_e (x / R + phi) + b     rate  z = s_e (xd / R + phid)
+    IMU      pitch  z = phi                        rate  z = phid
+    RTK      x      z = x                          speed z = xd  (signed, forward axis)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .estimate import IB, IPHI, IPHID, IX, IXD, STATE_DIM
+from .params import EstimatorParams
+
+Rows = tuple[tuple[tuple[int, float], ...], ...]
+"""Sparse rows of ``H``: per row ``((column, coefficient), ...)``."""
+
+MAX_ABS_INPUT = 1.0e9
+"""Measurement values beyond this magnitude (m, rad, m/s, rad/s) are refused as implausible."""
+
+
+def valid(*values: float) -> bool:
+    """All finite and plausible (``|v| <= MAX_ABS_INPUT``; False for NaN)."""
+    return all(-MAX_ABS_INPUT <= v <= MAX_ABS_INPUT for v in values)
+
+
+def inv_small(S: np.ndarray) -> np.ndarray:
+    """Inverse of a 1x1 or 2x2 ``S`` in plain floats (``np.linalg.inv`` costs ~10 us); the
+    ``inv`` hook of filterpy's KalmanFilter."""
+    if S.shape[0] == 1:
+        return 1.0 / S
+    if S.shape[0] == 2:
+        (a, b), (c, d) = S.tolist()
+        det = a * d - b * c
+        return np.array([[d / det, -b / det], [-c / det, a / det]])
+    return np.linalg.inv(S)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Measurement:
+    """One measurement model: sparse rows (to refer ``z`` to another time cheaply), ``H`` and
+    ``R`` for filterpy (``R`` None: given per sample, e.g. the RTK fix's sigma)."""
+
+    rows: Rows
+    H: np.ndarray
+    R: np.ndarray | None
+
+    @property
+    def dof(self) -> int:
+        return len(self.rows)
+
+
+def _measurement(rows: Rows, variances: tuple[float, ...] | None) -> Measurement:
+    H = np.zeros((len(rows), STATE_DIM))
+    for i, row in enumerate(rows):
+        for j, c in row:
+            H[i, j] = c
+    return Measurement(rows, H, None if variances is None else np.diag(variances))
+
+
+def measurement_models(p: EstimatorParams) -> dict[str, Measurement]:
+    """``encoder``/``encoder_angle`` (with/without rate), ``imu``/``imu_pitch``, ``rtk`` (its
+    R per fix) and ``rtk_speed``."""
+    s, r = p.encoder_sign, p.robot.radius_m
+    enc: Rows = (((IX, s / r), (IPHI, s), (IB, 1.0)), ((IXD, s / r), (IPHID, s)))
+    imu: Rows = (((IPHI, 1.0),), ((IPHID, 1.0),))
+    ea, er = p.encoder_angle_sigma_rad**2, p.encoder_rate_sigma_rad_s**2
+    ip, ir = p.imu_pitch_sigma_rad**2, p.imu_rate_sigma_rad_s**2
+    return {
+        "encoder": _measurement(enc, (ea, er)),
+        "encoder_angle": _measurement(enc[:1], (ea,)),
+        "imu": _measurement(imu, (ip, ir)),
+        "imu_pitch": _measurement(imu[:1], (ip,)),
+        "rtk": _measurement((((IX, 1.0),),), None),
+        "rtk_speed": _measurement((((IXD, 1.0),),), (p.rtk_speed_sigma_m_s**2,)),
+    }

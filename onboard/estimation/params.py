@@ -1,0 +1,191 @@
+"""Estimator parameters (SI units): process noise, sensor noise, gates, timeouts, resets.
+
+Noise densities are power spectral densities of continuous white noise (``q_*``); a sensor's
+``*_sigma_*`` is the 1-sigma of one sample. Defaults are tuned on the simulated BYQ-GS (hsmc,
+``x_d = 3 t``, flat floor) with the sensor models of the brief: encoder 16384 counts/turn, IMU
+pitch 0.25 deg and gyro 0.01 deg/s/sqrt(Hz) + small bias, RTK 8 mm at 20 Hz, 25 ms latency.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from onboard.model import BYQ_GS, RobotParams
+from onboard.params import Param, ParamStore
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorParams:
+    """Everything :class:`~onboard.estimation.kalman.PlanarEstimator` is configured by."""
+
+    robot: RobotParams = field(default=BYQ_GS)
+    """Nominal model parameters (process model ``qdd = f + g tau``, radius ``R``)."""
+    gravity_factor: float = 1.0
+    """Nominal model gravity factor (1 correct, 2 as printed in eq. 1)."""
+
+    # --- process noise (continuous PSDs) -----------------------------------------------------
+    q_accel_m2_s3: float = 1.0e-3
+    """White acceleration noise on the ``xd`` row (model error), (m/s^2)^2/Hz."""
+    q_ang_accel_rad2_s3: float = 1.0e-2
+    """White angular-acceleration noise on the ``phid`` row, (rad/s^2)^2/Hz."""
+    q_torque_nm2_s: float = 1.0e-3
+    """White torque error (motor lag, ripple) entering both rows through ``g``, (N m)^2/Hz."""
+    q_disturbance_m2_s5: float = 0.05
+    """Random walk of the disturbance acceleration ``d``, (m/s^2)^2/s."""
+    q_encoder_offset_rad2_s: float = 1.0e-8
+    """Random walk of the encoder offset ``b`` alone (encoder/gear creep), rad^2/s."""
+    odometry_slip_fraction: float = 0.002
+    """Rolling-odometry drift ``k`` (slip, effective radius): position drifts against the
+    encoder as a random walk of PSD ``(k |xd|)^2`` m^2/s, i.e. by ``k`` times the distance rolled
+    in 1 s after 1 s (1.3 cm after 5 s at 3 m/s)."""
+
+    # --- sensors -----------------------------------------------------------------------------
+    encoder_sign: float = 1.0
+    """Mounting sign ``s`` of the drive encoder: ``z = s (theta + phi) + b``."""
+    encoder_angle_sigma_rad: float = 1.5e-4
+    """Encoder angle noise (16384 counts/turn: quantum/sqrt(12) = 1.1e-4 rad, plus margin)."""
+    encoder_rate_sigma_rad_s: float = 0.05
+    """Encoder velocity-estimate noise."""
+    imu_pitch_sigma_rad: float = math.radians(0.25)
+    """IMU pitch (``phi``) noise."""
+    imu_rate_sigma_rad_s: float = math.radians(0.2)
+    """Gyro rate noise incl. unestimated bias (0.01 deg/s/sqrt(Hz) over 200 Hz + bias)."""
+    rtk_speed_sigma_m_s: float = 0.03
+    """RTK forward-speed noise."""
+    rtk_sigma_floor_m: float = 0.005
+    """Smallest RTK position sigma believed (receivers are optimistic)."""
+    rtk_good_sigma_m: float = 0.05
+    """A fix at most this uncertain may reset position (reacquisition, jump)."""
+    rtk_max_sigma_m: float = 10.0
+    """A fix reporting a larger sigma is refused as invalid."""
+
+    # --- timing ------------------------------------------------------------------------------
+    fresh_window_s: float = 0.010
+    """Measurements at most this old are referred to now by first-order extrapolation; older
+    ones (RTK latency) are referred to the buffered past estimate."""
+    max_future_s: float = 0.005
+    """A measurement stamped later than the filter time by more than this is ignored."""
+    history_samples: int = 256
+    """Length of the state history ring buffer (0.5 s at 500 Hz)."""
+    max_predict_step_s: float = 0.005
+    """Longer prediction intervals are split into substeps of at most this."""
+    max_predict_gap_s: float = 1.0
+    """A longer gap between predictions (loop stall) is propagated over this much only (and
+    counted in ``invalid_inputs``); the time still jumps to the new one."""
+    jacobian_period: int = 8
+    """Process Jacobian ``df/dq`` refreshed every this many predictions (torque terms each)."""
+
+    # --- gating and statistics ---------------------------------------------------------------
+    encoder_gate_prob: float = 0.9999
+    """Chi-square gate probability for encoder innovations (dof 1 or 2)."""
+    imu_gate_prob: float = 0.999
+    """Chi-square gate probability for IMU innovations."""
+    rtk_gate_prob: float = 0.999
+    """Chi-square gate probability for RTK position (dof 1) and speed (dof 1) separately."""
+    nis_recent_samples: float = 200.0
+    """Time constant (samples) of the exponentially weighted recent NIS per sensor."""
+    nis_cap_factor: float = 10.0
+    """A NIS sample enters the recent average capped at this times the gate."""
+    diverged_nis_per_dof: float = 20.0
+    """Recent NIS / dof of the IMU or encoder above this flags divergence."""
+    diverged_sigma_phi_rad: float = 0.5
+    """A ``phi`` sigma above this flags divergence."""
+    diverged_sigma_xd_m_s: float = 5.0
+    """An ``xd`` sigma above this flags divergence."""
+
+    # --- resets ------------------------------------------------------------------------------
+    rtk_outage_reset_s: float = 2.0
+    """After no good fix for longer than this, the next good fix resets position."""
+    rtk_jump_reset_s: float = 5.0
+    """Consecutive RTK position rejections for longer than this: declare a jump, reset to RTK."""
+
+    # --- health ------------------------------------------------------------------------------
+    encoder_timeout_s: float = 0.05
+    imu_timeout_s: float = 0.05
+    rtk_timeout_s: float = 0.5
+    """A sensor is ok while its last accepted sample is at most this old."""
+    ready_sigma_x_m: float = 0.05
+    ready_sigma_xd_m_s: float = 0.1
+    ready_sigma_phi_rad: float = math.radians(2.0)
+    ready_sigma_d_m_s2: float = 0.5
+    """``ready`` once every listed sigma is below its threshold (and the encoder calibrated)."""
+
+    # --- initialisation ----------------------------------------------------------------------
+    init_sigma_xd_m_s: float = 0.5
+    """Initial speed sigma when the first fix carries no speed."""
+    init_sigma_phid_rad_s: float = 0.5
+    """Initial pendulum-rate sigma when the first IMU sample carries no rate."""
+    init_sigma_d_m_s2: float = 1.0
+    """Initial (and reset) disturbance sigma."""
+
+    def __post_init__(self) -> None:
+        positive = (
+            "encoder_angle_sigma_rad", "encoder_rate_sigma_rad_s", "imu_pitch_sigma_rad",
+            "imu_rate_sigma_rad_s", "rtk_speed_sigma_m_s", "rtk_sigma_floor_m",
+            "rtk_good_sigma_m", "rtk_max_sigma_m", "fresh_window_s", "max_predict_gap_s",
+            "max_predict_step_s", "nis_recent_samples",
+            "nis_cap_factor", "diverged_nis_per_dof", "init_sigma_xd_m_s",
+            "init_sigma_phid_rad_s", "init_sigma_d_m_s2", "rtk_timeout_s", "imu_timeout_s",
+            "encoder_timeout_s",
+        )  # fmt: skip
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+        non_negative = (
+            "q_accel_m2_s3", "q_ang_accel_rad2_s3", "q_torque_nm2_s", "q_disturbance_m2_s5",
+            "q_encoder_offset_rad2_s", "odometry_slip_fraction",
+        )  # fmt: skip
+        for name in non_negative:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        for name in ("encoder_gate_prob", "imu_gate_prob", "rtk_gate_prob"):
+            value = getattr(self, name)
+            if not 0.0 < value < 1.0:
+                raise ValueError(f"{name} must be in (0, 1), got {value!r}")
+        if self.encoder_sign not in (1.0, -1.0):
+            raise ValueError(f"encoder_sign must be +1 or -1, got {self.encoder_sign!r}")
+        if self.history_samples < 2 or self.jacobian_period < 1:
+            raise ValueError("history_samples must be >= 2 and jacobian_period >= 1")
+
+
+# --- parameters served over MAVLink (EKF_*): field -> (name, min, max, units) -----------------
+# Defaults come from EstimatorParams() itself, so the numbers live in one place.
+_PARAM_ROWS: tuple[tuple[str, str, float, float, str], ...] = (
+    ("q_accel_m2_s3", "EKF_Q_ACC", 1e-8, 10.0, "m^2/s^3"),
+    ("q_ang_accel_rad2_s3", "EKF_Q_ANG_ACC", 1e-8, 10.0, "rad^2/s^3"),
+    ("q_torque_nm2_s", "EKF_Q_TORQUE", 1e-8, 10.0, "N^2.m^2.s"),
+    ("q_disturbance_m2_s5", "EKF_Q_DIST", 1e-8, 10.0, "m^2/s^5"),
+    ("odometry_slip_fraction", "EKF_SLIP", 0.0, 0.2, ""),
+    ("encoder_angle_sigma_rad", "EKF_ENC_ANG_N", 1e-6, 0.1, "rad"),
+    ("encoder_rate_sigma_rad_s", "EKF_ENC_RATE_N", 1e-4, 5.0, "rad/s"),
+    ("imu_pitch_sigma_rad", "EKF_IMU_PIT_N", 1e-5, 0.2, "rad"),
+    ("imu_rate_sigma_rad_s", "EKF_IMU_RATE_N", 1e-5, 1.0, "rad/s"),
+    ("rtk_speed_sigma_m_s", "EKF_RTK_VEL_N", 1e-3, 5.0, "m/s"),
+    ("rtk_sigma_floor_m", "EKF_RTK_POS_MIN", 1e-4, 1.0, "m"),
+    ("encoder_gate_prob", "EKF_ENC_GATE", 0.9, 0.999999, ""),
+    ("imu_gate_prob", "EKF_IMU_GATE", 0.9, 0.999999, ""),
+    ("rtk_gate_prob", "EKF_RTK_GATE", 0.9, 0.999999, ""),
+    ("rtk_outage_reset_s", "EKF_RTK_OUT_S", 0.1, 60.0, "s"),
+    ("rtk_jump_reset_s", "EKF_RTK_JUMP_S", 0.5, 120.0, "s"),
+)
+
+
+def estimator_params() -> list[Param]:
+    """The ``EKF_*`` parameters (noises, gates, reset times)."""
+    defaults = EstimatorParams()
+    return [
+        Param(name, float(getattr(defaults, field_name)), low, high, units,
+              f"EstimatorParams.{field_name}")
+        for field_name, name, low, high, units in _PARAM_ROWS
+    ]
+
+
+def estimator_params_from_store(
+    store: ParamStore, *, encoder_sign: float = 1.0
+) -> EstimatorParams:
+    """EstimatorParams with the ``EKF_*`` values of ``store`` and the encoder mounting sign."""
+    values = {field_name: store.get(name) for field_name, name, *_ in _PARAM_ROWS}
+    return EstimatorParams(encoder_sign=encoder_sign, **values)

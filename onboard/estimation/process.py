@@ -1,0 +1,141 @@
+"""Process model: the nominal dynamics ``qdd = f(q, qd) + g(q) tau`` (+ ``d`` on the x-row).
+
+Continuous model with state ``s = [x, xd, phi, phid, d, b]`` and torque input ``tau``::
+
+    x'    = xd                          phi'  = phid
+    xd'   = f1 + g1 tau + d + w_x       phid' = f2 + g2 tau + w_phi
+    d'    = w_d                         b'    = w_b - (s_e/R) w_s,   x' += w_s (slip)
+
+``f, g`` from :meth:`onboard.model.NominalModel.dynamics` (friction and drag folded in).
+Discretised per step ``h``: the mean by constant acceleration over the step
+(``x += xd h + a h^2/2``, ``xd += a h``), the covariance with
+``F = I + A h + (A h)^2 / 2`` (``A = ds'/ds`` at the current estimate, forward differences of
+``f`` and ``g``, refreshed every ``jacobian_period`` steps; the torque enters every step) and
+
+    Q = [[S h^3/3, S h^2/2], [S h^2/2, S h]]   over (x, phi | xd, phid),
+    S = diag(q_accel, q_ang_accel) + q_torque g g',   Q_dd = q_d h,   Q_bb = q_b h
+
+(the continuous-white-acceleration form), plus the slip channel
+``gamma = [1, 0, 0, 0, 0, -s_e/R]`` with PSD ``(k |xd|)^2`` (m^2/s): rolling slip moves ``x``
+against the shell rotation, so it leaves the encoder reading ``s_e (x/R + phi) + b`` unchanged
+and makes the position uncertainty grow while RTK is missing (1-sigma ``k |xd| sqrt(t * 1 s)``,
+``k = odometry_slip_fraction``). Plain floats: 2x2 model work is several times faster without
+numpy call overhead; only ``F`` and ``Q`` are numpy (for filterpy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from onboard.model import NominalModel
+
+from .params import EstimatorParams
+
+_EPS = 1.0e-6  # forward-difference step for the Jacobian (m/s, rad, rad/s)
+
+
+class ProcessModel:
+    """One prediction step of the estimator's state; fills :attr:`F` and :attr:`Q` for it."""
+
+    __slots__ = ("_model", "_period", "_count", "_jac", "_qv", "_qw", "_qt", "_qd",
+                 "_qb0", "_slip2", "_slip_b", "F", "Q")  # fmt: skip
+
+    def __init__(self, params: EstimatorParams) -> None:
+        self._model = NominalModel(params.robot, gravity_factor=params.gravity_factor)
+        self._period = params.jacobian_period
+        self._count = 0
+        self._jac: tuple[float, ...] = (0.0,) * 12
+        self._qv = params.q_accel_m2_s3
+        self._qw = params.q_ang_accel_rad2_s3
+        self._qt = params.q_torque_nm2_s
+        self._qd = params.q_disturbance_m2_s5
+        self._qb0 = params.q_encoder_offset_rad2_s
+        self._slip2 = params.odometry_slip_fraction**2
+        self._slip_b = -params.encoder_sign / params.robot.radius_m
+        self.F = np.eye(6)
+        self.Q = np.zeros((6, 6))
+
+    def refresh_jacobian(self) -> None:
+        """Recompute the Jacobian at the next step."""
+        self._count = 0
+
+    def step(self, s: list[float], tau_nm: float, h_s: float) -> tuple[list[float], list[float]]:
+        """Propagate ``s`` by ``h_s`` holding ``tau_nm``: ``(new state, state derivative)``.
+
+        Also sets :attr:`F` and :attr:`Q` for the covariance step."""
+        x, v, phi, w, d, b = s
+        dyn = self._model.dynamics(v, phi, w)
+        g1, g2 = dyn.g1_m_s2_per_nm, dyn.g2_rad_s2_per_nm
+        a = dyn.f1_m_s2 + g1 * tau_nm + d
+        al = dyn.f2_rad_s2 + g2 * tau_nm
+        if self._count == 0:
+            self._jac = self._jacobian(v, phi, w, dyn.f1_m_s2, dyn.f2_rad_s2, g1, g2)
+        self._count = (self._count + 1) % self._period
+        self._fill(tau_nm, h_s, g1, g2, abs(v))
+        hh = 0.5 * h_s * h_s
+        v1 = v + a * h_s
+        w1 = w + al * h_s
+        new = [x + v * h_s + a * hh, v1, phi + w * h_s + al * hh, w1, d, b]
+        return new, [v1, a, w1, al, 0.0, 0.0]
+
+    def derivative(self, s: list[float], tau_nm: float) -> list[float]:
+        """``s'`` at ``s`` (for referring a measurement to a nearby time)."""
+        _x, v, phi, w, d, _b = s
+        dyn = self._model.dynamics(v, phi, w)
+        return [v, dyn.f1_m_s2 + dyn.g1_m_s2_per_nm * tau_nm + d, w,
+                dyn.f2_rad_s2 + dyn.g2_rad_s2_per_nm * tau_nm, 0.0, 0.0]  # fmt: skip
+
+    def _jacobian(
+        self, v: float, phi: float, w: float, f1: float, f2: float, g1: float, g2: float
+    ) -> tuple[float, ...]:
+        """Forward differences ``(df1, df2, dg1, dg2)`` with respect to ``(xd, phi, phid)``."""
+        m = self._model
+        out: list[float] = []
+        for dv, dp, dw in ((_EPS, 0.0, 0.0), (0.0, _EPS, 0.0), (0.0, 0.0, _EPS)):
+            p = m.dynamics(v + dv, phi + dp, w + dw)
+            out += [
+                (p.f1_m_s2 - f1) / _EPS, (p.f2_rad_s2 - f2) / _EPS,
+                (p.g1_m_s2_per_nm - g1) / _EPS, (p.g2_rad_s2_per_nm - g2) / _EPS,
+            ]  # fmt: skip
+        return tuple(out)
+
+    def _fill(self, tau: float, h: float, g1: float, g2: float, speed_abs: float) -> None:
+        """``F = I + A h + (A h)^2/2`` and ``Q`` (module docstring) for this step."""
+        j = self._jac
+        # A rows 1 (xd) and 3 (phid): partials of the accelerations w.r.t. (xd, phi, phid)
+        av, bv = j[0] + j[2] * tau, j[1] + j[3] * tau
+        ap, bp = j[4] + j[6] * tau, j[5] + j[7] * tau
+        aw, bw = j[8] + j[10] * tau, j[9] + j[11] * tau
+        k = 0.5 * h * h
+        F = self.F
+        F[0, 1], F[0, 2], F[0, 3], F[0, 4] = h + k * av, k * ap, k * aw, k
+        F[1, 1] = 1.0 + h * av + k * (av * av + aw * bv)
+        F[1, 2] = h * ap + k * (av * ap + aw * bp)
+        F[1, 3] = h * aw + k * (av * aw + ap + aw * bw)
+        F[1, 4] = h + k * av
+        F[2, 1], F[2, 2], F[2, 3] = k * bv, 1.0 + k * bp, h + k * bw
+        F[3, 1] = h * bv + k * (bv * av + bw * bv)
+        F[3, 2] = h * bp + k * (bv * ap + bw * bp)
+        F[3, 3] = 1.0 + h * bw + k * (bv * aw + bp + bw * bw)
+        F[3, 4] = k * bv
+        qt = self._qt
+        s11 = self._qv + qt * g1 * g1
+        s22 = self._qw + qt * g2 * g2
+        s12 = qt * g1 * g2
+        h3 = h * h * h / 3.0
+        Q = self.Q
+        Q[0, 0], Q[1, 1], Q[2, 2], Q[3, 3] = s11 * h3, s11 * h, s22 * h3, s22 * h
+        Q[0, 1] = Q[1, 0] = s11 * k
+        Q[2, 3] = Q[3, 2] = s22 * k
+        Q[0, 2] = Q[2, 0] = s12 * h3
+        Q[0, 3] = Q[3, 0] = Q[1, 2] = Q[2, 1] = s12 * k
+        Q[1, 3] = Q[3, 1] = s12 * h
+        qd = self._qd
+        Q[4, 4] = qd * h
+        Q[1, 4] = Q[4, 1] = qd * k
+        Q[0, 4] = Q[4, 0] = qd * h * h * h / 6.0
+        # slip: x drifts against the rolling odometry, s (x/R) + b (the encoder) unchanged
+        qs = self._slip2 * speed_abs * speed_abs * h
+        Q[0, 0] += qs
+        Q[0, 5] = Q[5, 0] = self._slip_b * qs
+        Q[5, 5] = self._qb0 * h + self._slip_b * self._slip_b * qs
