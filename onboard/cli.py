@@ -1,9 +1,9 @@
 """``spherepilot-onboard``: the onboard autopilot service and its hardware tools.
 
-Subcommands (interfaces.md): ``probe`` (the bring-up tool). Each subcommand is one
-``_add_<name>(subparsers)`` function that sets ``handler``; the device options shared by every
-subcommand that opens hardware are added by :func:`add_device_options` and resolved by
-:func:`load_devices`.
+Subcommands (interfaces.md): ``probe`` (the bring-up tool) and ``run`` (the autopilot). Each
+subcommand is one ``_add_<name>(subparsers)`` function that sets ``handler``; the device options
+shared by every subcommand that opens hardware are added by :func:`add_device_options` and
+resolved by :func:`load_devices`.
 
 Exit status: 0 success, 1 the operation failed, 2 bad usage or bad configuration (one line on
 stderr, never a traceback).
@@ -89,12 +89,67 @@ def _probe(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
+    p = sub.add_parser("run", help="run the autopilot",
+                       description="Run the autopilot: devices, estimator, controller, modes, "
+                       "safety, MAVLink endpoint and onboard log, until SIGINT/SIGTERM.")
+    add_device_options(p)
+    p.add_argument("--mavlink", action="append", metavar="URL",
+                   help="MAVLink endpoint (pymavlink URL, repeatable); replaces the configured "
+                        "ones (default udpout:127.0.0.1:14550)")
+    p.add_argument("--signing-key", metavar="FILE",
+                   help="32-byte MAVLink 2 signing key: sign everything, refuse unsigned commands")
+    p.add_argument("--params", metavar="FILE",
+                   help="parameter file to load at start and keep up to date (overrides "
+                        "[storage] params)")
+    p.add_argument("--log-dir", metavar="DIR", help="where the onboard log goes "
+                   "(overrides [storage] log_dir)")
+    p.add_argument("--log-level", default="INFO",
+                   choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    p.set_defaults(handler=_run)
+
+
+def _signing_key(path: str) -> bytes:
+    try:
+        key = open(path, "rb").read()  # noqa: SIM115  (tiny file, read at once)
+    except OSError as exc:
+        raise ConfigError(f"signing key {path} cannot be read: {exc.strerror}") from exc
+    if len(key) != 32:
+        raise ConfigError(f"signing key {path} must hold exactly 32 bytes, not {len(key)}")
+    return key
+
+
+def _run(args: argparse.Namespace) -> int:
+    import dataclasses
+    import logging
+    from pathlib import Path
+
+    from onboard.config import VehicleConfig
+    from onboard.service import ServiceOptions, run_service
+
+    logging.basicConfig(level=args.log_level, stream=sys.stderr,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    devices = load_devices(args)
+    config = VehicleConfig.from_toml(args.config) if args.config else VehicleConfig()
+    changes: dict[str, object] = {}
+    if args.mavlink:
+        changes["mavlink_urls"] = tuple(args.mavlink)
+    if args.params:
+        changes["params_path"] = Path(args.params)
+    if args.log_dir:
+        changes["log_dir"] = Path(args.log_dir)
+    config = dataclasses.replace(config, **changes)  # type: ignore[arg-type]
+    key = _signing_key(args.signing_key) if args.signing_key else None
+    return run_service(ServiceOptions(config, devices, key))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = _Parser(prog=PROG, description="SpherePilot onboard autopilot and hardware tools")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                 parser_class=_Parser)
     _add_probe(sub)
+    _add_run(sub)
     return parser
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from onboard.model import BYQ_GS, RobotParams
 from onboard.params import Param, ParamStore
@@ -187,5 +188,5 @@ def estimator_params_from_store(
     store: ParamStore, *, encoder_sign: float = 1.0
 ) -> EstimatorParams:
     """EstimatorParams with the ``EKF_*`` values of ``store`` and the encoder mounting sign."""
-    values = {field_name: store.get(name) for field_name, name, *_ in _PARAM_ROWS}
+    values: dict[str, Any] = {field_name: store.get(name) for field_name, name, *_ in _PARAM_ROWS}
     return EstimatorParams(encoder_sign=encoder_sign, **values)

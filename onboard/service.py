@@ -1,0 +1,240 @@
+"""``spherepilot-onboard run``: the composition root of the autopilot service.
+
+Opens the devices, builds the parameter store (persisted), estimator, vehicle, MAVLink
+endpoint, onboard log and loop, runs until SIGINT/SIGTERM, then shuts down in order: disarm,
+zero torque, drives to IDLE, stop the endpoint, close the log, save the parameters.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Literal
+
+from onboard.clock import Clock, LockstepClock, WallClock, try_realtime_scheduling
+from onboard.config import VehicleConfig
+from onboard.control.params import controller_params
+from onboard.devices import DeviceConfig
+from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkReader, open_can_bus
+from onboard.errors import ConfigError
+from onboard.estimation import PlanarEstimator
+from onboard.estimation.params import estimator_params, estimator_params_from_store
+from onboard.log import LogWriter
+from onboard.loop import LOOP_PARAMS, ControlLoop
+from onboard.mavlink.endpoint import MavlinkEndpoint
+from onboard.modes import MODE_PARAMS
+from onboard.msgs import Reference
+from onboard.params import ParamStore
+from onboard.protocols.odrive_can import AxisState
+from onboard.safety import SAFETY_PARAMS, LoopWatchdog
+from onboard.vehicle import LONG_AXIS_NODE, Devices, Vehicle
+
+log = logging.getLogger("spherepilot.onboard")
+LOG_COLUMNS = (
+    ("t_s", "s"), ("x_m", "m"), ("xd_m_s", "m/s"), ("phi_rad", "rad"), ("phid_rad_s", "rad/s"),
+    ("d_m_s2", "m/s/s"), ("x_ref_m", "m"), ("v_ref_m_s", "m/s"), ("a_ref_m_s2", "m/s/s"),
+    ("torque_nm", "N.m"), ("enc_pos_rad", "rad"), ("enc_vel_rad_s", "rad/s"),
+    ("imu_pitch_rad", "rad"), ("armed", ""), ("mode", ""), ("compute_us", "us"),
+)
+DIAGNOSTIC_COLUMNS = ("S", "S1", "S2", "Sd1", "Sd2", "mu1", "mu2", "eta1", "eta2", "u_raw",
+                      "sat", "s1", "s2", "eta", "v_ref", "phi_ref", "i")
+STATS_EVERY_S = 1.0
+SAVE_DEBOUNCE_S = 0.5
+
+
+class SimTime:
+    """Vehicle time as the drivers see it in lockstep (set by the loop each tick)."""
+
+    def __init__(self) -> None:
+        self.now_s = 0.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+@dataclass
+class ServiceOptions:
+    config: VehicleConfig
+    devices: DeviceConfig
+    signing_key: bytes | None = None
+
+
+def all_params() -> ParamStore:
+    """Every parameter of the vehicle, registered in one store."""
+    store = ParamStore()
+    for group in (controller_params(), SAFETY_PARAMS, MODE_PARAMS, LOOP_PARAMS,
+                  estimator_params()):
+        store.register(group)
+    return store
+
+
+class ParamSaver:
+    """Saves the store to its file shortly after changes (never from the loop thread)."""
+
+    def __init__(self, store: ParamStore, path: Path) -> None:
+        self._store, self._path = store, path
+        self._timer: threading.Timer | None = None
+        self._lock = threading.Lock()
+        store.subscribe("", lambda name, value: self.schedule())
+
+    def schedule(self) -> None:
+        with self._lock:
+            if self._timer is None:
+                self._timer = threading.Timer(SAVE_DEBOUNCE_S, self.save)
+                self._timer.daemon = True
+                self._timer.start()
+
+    def save(self) -> None:
+        with self._lock:
+            self._timer = None
+        try:
+            self._store.save(self._path)
+        except OSError as exc:
+            log.error("parameters not saved to %s: %s", self._path, exc)
+
+
+def run_service(options: ServiceOptions) -> int:
+    """Run until SIGINT/SIGTERM; returns the exit status."""
+    config, devices = options.config, options.devices
+    if devices.can is None:
+        raise ConfigError("no CAN bus configured: the drives are needed to run")
+    store = all_params()
+    saver = None
+    if config.params_path is not None:
+        if config.params_path.exists():
+            report = store.load(config.params_path)
+            log.info("parameters: %s", report.summary())
+        saver = ParamSaver(store, config.params_path)
+    lockstep = devices.sim_clock == "lockstep"
+    rate_hz = devices.sim_rate_hz or store.get("LOOP_RATE_HZ")
+    sim_time = SimTime()
+    time_fn = sim_time if lockstep else time.monotonic
+    if config.realtime and not lockstep:
+        log.info("scheduling: %s", try_realtime_scheduling())
+    bus = open_can_bus(devices.can.interface, devices.can.channel, devices.can.bitrate)
+    opened: list[ImuReader | RtkReader] = []
+    drives = CanDriveClient(bus, DriveClientConfig.for_rate(devices.drives, rate_hz),
+                            time_fn=time_fn).start()
+    try:
+        imu = rtk = None
+        if devices.imu is not None:
+            imu = ImuReader.open(devices.imu.port, devices.imu.baud, time_fn=time_fn)
+            opened.append(imu)
+        if devices.rtk is not None:
+            rtk = RtkReader.open(devices.rtk.port, devices.rtk.baud, time_fn=time_fn)
+            opened.append(rtk)
+        estimator = PlanarEstimator(
+            estimator_params_from_store(store, encoder_sign=config.mounting.encoder_sign)
+        )
+        vehicle = Vehicle(config, Devices(drives, imu, rtk, devices.drives), estimator, store,
+                          rate_hz=rate_hz)
+        endpoint = MavlinkEndpoint(vehicle, store, config.mavlink_urls, sysid=config.sysid,
+                                   signing_key=options.signing_key)
+        vehicle._statustext = endpoint.push_statustext
+        return _run(vehicle, endpoint, drives, config, lockstep, rate_hz, sim_time)
+    finally:
+        for reader in opened:
+            reader.close()
+        drives.close()
+        bus.shutdown()
+        if saver is not None:
+            saver.save()
+
+
+def _run(vehicle: Vehicle, endpoint: MavlinkEndpoint, drives: CanDriveClient,
+         config: VehicleConfig, lockstep: bool, rate_hz: float, sim_time: SimTime) -> int:
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stop.set())
+    writer = _open_log(config, vehicle, on_full="wait" if lockstep else "drop")
+    clock: Clock
+    if lockstep:
+        frames = [drives.snapshot(LONG_AXIS_NODE).encoder_frames]
+
+        def wait_for_encoder(timeout_s: float) -> bool:
+            snap = drives.wait_for_encoder(LONG_AXIS_NODE, timeout_s, after_frames=frames[0])
+            if snap is None:
+                return False
+            frames[0] = snap.encoder_frames
+            return True
+
+        clock = LockstepClock(rate_hz, wait_for_encoder)
+    else:
+        clock = WallClock(rate_hz)
+    watchdog = None
+    if not lockstep:
+        watchdog = LoopWatchdog(0.2, lambda silence: _stall(vehicle, drives, silence))
+    stats_every = max(1, round(STATS_EVERY_S * rate_hz))
+    ticks = [0]
+
+    def tick(t_s: float) -> None:
+        sim_time.now_s = t_s
+        vehicle.tick(t_s)
+        if watchdog is not None:
+            watchdog.kick(vehicle.armed)
+        ticks[0] += 1
+        if ticks[0] % stats_every == 0:
+            s = loop.stats()
+            vehicle.loop_healthy = s.overruns == 0 or s.period_p99_us < 2e6 / rate_hz
+            vehicle.publish_loop_stats(s.period_p99_us, s.overruns, s.load_pct)
+
+    loop = ControlLoop(clock, tick, on_clock_lost=lambda: _clock_lost(vehicle))
+    endpoint.start()
+    if watchdog is not None:
+        watchdog.start()
+    log.info("running at %g Hz on the %s clock", rate_hz, "lockstep" if lockstep else "wall")
+    try:
+        loop.run(stop.is_set)
+    finally:
+        vehicle.shutdown()
+        if watchdog is not None:
+            watchdog.stop()
+        endpoint.stop()
+        if writer is not None:
+            writer.close()
+    return 0
+
+
+def _open_log(
+    config: VehicleConfig, vehicle: Vehicle, on_full: Literal["drop", "wait"]
+) -> LogWriter | None:
+    if config.log_dir is None:
+        return None
+    config.log_dir.mkdir(parents=True, exist_ok=True)
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    columns = [*LOG_COLUMNS, *((f"diag_{n}", "") for n in DIAGNOSTIC_COLUMNS)]
+    writer = LogWriter(config.log_dir / f"onboard-{stamp}.splog", columns, on_full=on_full,
+                       meta={"controller": vehicle.controller.name})
+
+    def row(t_s: float, torque: float, reference: Reference, diag: dict[str, float]) -> None:
+        est = vehicle.estimator.estimate()
+        raw = vehicle.raw
+        writer.append([
+            t_s, est.x_m, est.xd_m_s, est.phi_rad, est.phid_rad_s, est.d_m_s2,
+            reference.x_m, reference.xd_m_s, reference.xdd_m_s2, torque,
+            raw["enc_pos_rad"], raw["enc_vel_rad_s"], raw["imu_pitch_rad"],
+            1.0 if vehicle.armed else 0.0, float(vehicle.mode.number), 0.0,
+            *(diag.get(name, float("nan")) for name in DIAGNOSTIC_COLUMNS),
+        ])
+
+    vehicle.log_row = row
+    return writer
+
+
+def _stall(vehicle: Vehicle, drives: CanDriveClient, silence_s: float) -> None:
+    """The loop stalled while armed: stop the motor from the watchdog thread."""
+    log.critical("control loop stalled for %.0f ms: disarming", silence_s * 1e3)
+    drives.set_input_torque(LONG_AXIS_NODE, 0.0)
+    drives.set_axis_state(LONG_AXIS_NODE, AxisState.IDLE)
+    vehicle.request_disarm(f"control loop stalled for {silence_s * 1e3:.0f} ms")
+
+
+def _clock_lost(vehicle: Vehicle) -> None:
+    log.error("no encoder frame from the simulator: disarming")
+    vehicle.request_disarm("no encoder frame from the simulator")
+    vehicle.shutdown()

@@ -1,0 +1,374 @@
+"""The vehicle: one control tick (read -> estimate -> mode -> control -> write) and the commands
+the MAVLink endpoint may give (arm, mode, speed, mission), behind safety checks.
+
+Built by :mod:`onboard.service` (the composition root); receives its devices, estimator,
+parameters and log. Commands come from the endpoint's threads and take ``_lock``, which the tick
+holds only for its decision phase.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from onboard.config import VehicleConfig
+from onboard.control.base import Controller
+from onboard.control.params import make_controller_from_params
+from onboard.drivers import CanDriveClient, ImuReader, RtkReader
+from onboard.errors import CommandError, SpherePilotError
+from onboard.estimation import PlanarEstimator
+from onboard.mavlink.vehicle_api import CommandOutcome, SensorHealth, Telemetry
+from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
+from onboard.msgs import Reference
+from onboard.params import ParamStore
+from onboard.protocols.odrive_can import AxisState, ControlMode, InputMode
+from onboard.safety import (
+    Action,
+    Failsafes,
+    VehicleHealth,
+    check_speed_setpoint,
+    prearm_failures,
+    safety_config,
+)
+from onboard.sensor_inputs import SensorInputs
+
+LONG_AXIS_NODE = 0
+ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 3, 4, 5
+GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
+TELEMETRY_HZ = 50.0
+
+
+@dataclass(frozen=True, slots=True)
+class Devices:
+    """The opened devices (the service owns and closes them)."""
+
+    drives: CanDriveClient
+    imu: ImuReader | None
+    rtk: RtkReader | None
+    nodes: tuple[int, ...]
+
+
+class Vehicle:
+    """Safety-checked vehicle state machine around the controller (implements
+    :class:`~onboard.mavlink.vehicle_api.VehicleCommands`)."""
+
+    def __init__(
+        self,
+        config: VehicleConfig,
+        devices: Devices,
+        estimator: PlanarEstimator,
+        params: ParamStore,
+        *,
+        rate_hz: float,
+        statustext: Callable[[int, str], None] = lambda severity, text: None,
+        wall_fn: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.config = config
+        self.devices = devices
+        self.estimator = estimator
+        self.inputs = SensorInputs(estimator, config.origin, config.mounting)
+        self.params = params
+        self.dt_s = 1.0 / rate_hz
+        self._statustext = statustext
+        self._wall_fn = wall_fn
+        self._lock = threading.RLock()
+        self.armed = False
+        self.hold = HoldMode(params.get("HOLD_DECEL"))
+        self.guided = GuidedMode(ramp=params.get("GUID_REF") >= 1.0,
+                                 accel_max_m_s2=params.get("REF_ACC_MAX"),
+                                 setpoint_timeout_s=params.get("GUID_TIMEOUT"))
+        self.auto = AutoMode(ramp=params.get("AUTO_REF") >= 1.0,
+                             accel_max_m_s2=params.get("REF_ACC_MAX"))
+        self._modes: dict[int, Mode] = {m.number: m for m in (self.hold, self.guided, self.auto)}
+        self.mode: Mode = self.hold
+        self._mode_started = False
+        self.controller: Controller = make_controller_from_params(params)
+        self._controller_stale = False
+        params.subscribe("", self._on_param_change)
+        self.failsafes = Failsafes(safety_config(params))
+        self._gcs_heard_at: float | None = None
+        self._t_s = 0.0
+        self._torque_nm = 0.0
+        self._reference = Reference(0.0, 0.0)
+        self._diagnostics: dict[str, float] = {}
+        self._seen = {"encoder": -1, "imu": -1, "rtk": -1.0}
+        self._telemetry = Telemetry()
+        self._telemetry_every = max(1, round(rate_hz / TELEMETRY_HZ))
+        self._ticks = 0
+        self.loop_healthy = True
+        self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan}
+        self._disarm_request: str | None = None
+        self.log_row: Callable[[float, float, Reference, dict[str, float]], None] | None = None
+
+    # --- parameters -------------------------------------------------------------------------
+    def _on_param_change(self, name: str, value: float) -> None:
+        with self._lock:
+            self.failsafes.config = safety_config(self.params)
+            if name == "CTL_TYPE" or name.split("_")[0] in ("FAI", "HSMC", "AHSMC", "PID"):
+                if self.armed:
+                    self._controller_stale = True
+                    self._statustext(5, f"{name} takes effect when disarmed")
+                else:
+                    self._rebuild_controller()
+
+    def _rebuild_controller(self) -> None:
+        try:
+            self.controller = make_controller_from_params(self.params)
+            self._controller_stale = False
+        except SpherePilotError as exc:
+            self._statustext(4, f"controller unchanged: {exc}")
+
+    # --- the tick ---------------------------------------------------------------------------
+    def time_s(self) -> float:
+        """Vehicle time of the current tick (the drivers' clock in lockstep)."""
+        return self._t_s
+
+    def tick(self, t_s: float) -> None:
+        """One control period at vehicle time ``t_s``."""
+        self._t_s = t_s
+        self.estimator.predict(t_s, self._torque_nm)
+        self._read_sensors(t_s)
+        estimate = self.estimator.estimate()
+        health = self._health()
+        with self._lock:
+            if self._disarm_request is not None and self.armed:
+                self._statustext(2, f"Failsafe: {self._disarm_request}: disarming")
+                self._disarm()
+            self._disarm_request = None
+            if self.armed:
+                self._run_failsafes(health, estimate.xd_m_s, estimate.phi_rad)
+            if self.mode.finished:
+                self._switch(self.hold, t_s)
+            planar = estimate.planar
+            if estimate.health.ready:
+                if not self._mode_started:
+                    self.mode.enter(t_s, planar)
+                    self._mode_started = True
+                self._reference = self.mode.update(t_s, planar)
+            torque, self._diagnostics = 0.0, {}
+            if self.armed:
+                torque, self._diagnostics = self.controller.step(planar, self._reference, self.dt_s)
+        self._torque_nm = torque if math.isfinite(torque) else 0.0
+        self.devices.drives.set_input_torque(LONG_AXIS_NODE, self._torque_nm)
+        if self.log_row is not None:
+            self.log_row(t_s, self._torque_nm, self._reference, self._diagnostics)
+        self._ticks += 1
+        if self._ticks % self._telemetry_every == 0:
+            self._telemetry = self._build_telemetry(health)
+
+    def _read_sensors(self, t_s: float) -> None:
+        drive = self.devices.drives.snapshot(LONG_AXIS_NODE)
+        if drive.encoder_frames != self._seen["encoder"] and drive.pos_rad is not None:
+            self._seen["encoder"] = drive.encoder_frames
+            velocity = drive.vel_rad_s if drive.vel_rad_s is not None else 0.0
+            self.raw["enc_pos_rad"], self.raw["enc_vel_rad_s"] = drive.pos_rad, velocity
+            self.inputs.encoder(t_s, drive.pos_rad, velocity)
+        if self.devices.imu is not None:
+            imu = self.devices.imu.latest()
+            if imu is not None and imu.sequence != self._seen["imu"]:
+                self._seen["imu"] = imu.sequence
+                if imu.sample.euler is not None:
+                    self.raw["imu_pitch_rad"] = imu.sample.euler.pitch_rad
+                self.inputs.imu(t_s, imu.sample)
+        if self.devices.rtk is not None:
+            fix = self.devices.rtk.latest()
+            if fix.gga is not None and fix.gga_rx_time_s != self._seen["rtk"]:
+                self._seen["rtk"] = fix.gga_rx_time_s or 0.0
+                self.inputs.rtk(t_s, fix.gga, fix.vtg, fix.gst)
+
+    def _health(self) -> VehicleHealth:
+        snaps = [self.devices.drives.snapshot(n) for n in self.devices.nodes]
+        est = self.estimator.health()
+        fix = self.devices.rtk.latest() if self.devices.rtk is not None else None
+        quality = int(fix.gga.fix_quality) if fix is not None and fix.gga is not None else 0
+        return VehicleHealth(
+            drives_found=tuple(s.found for s in snaps),
+            drives_healthy=tuple(s.healthy for s in snaps),
+            drive_errors=tuple(s.axis_error or 0 for s in snaps),
+            estimator_ready=est.ready,
+            estimator_diverged=est.diverged,
+            rtk_fix_quality=quality,
+            loop_healthy=self.loop_healthy,
+        )
+
+    def _run_failsafes(self, health: VehicleHealth, speed: float, lean: float) -> None:
+        silence = None
+        if self._gcs_heard_at is not None:
+            silence = self._wall_fn() - self._gcs_heard_at
+        event = self.failsafes.evaluate(health, speed, lean, silence, self.mode is self.hold)
+        if event is None:
+            return
+        if event.action is Action.DISARM:
+            self._statustext(2, f"Failsafe: {event.reason}: disarming")
+            self._disarm()
+        else:
+            self._statustext(3, f"Failsafe: {event.reason}: HOLD")
+            self._switch(self.hold, self._t_s)
+
+    # --- state changes (call with the lock held) --------------------------------------------
+    def _switch(self, mode: Mode, t_s: float) -> None:
+        self.mode.exit()
+        self.mode = mode
+        estimate = self.estimator.estimate()
+        self._mode_started = estimate.health.ready
+        if self._mode_started:
+            mode.enter(t_s, estimate.planar)
+
+    def _disarm(self) -> None:
+        self.armed = False
+        self._torque_nm = 0.0
+        drives = self.devices.drives
+        drives.set_input_torque(LONG_AXIS_NODE, 0.0)
+        drives.set_axis_state(LONG_AXIS_NODE, AxisState.IDLE)
+        if self._controller_stale:
+            self._rebuild_controller()
+
+    # --- VehicleCommands --------------------------------------------------------------------
+    def arm(self, arm: bool, *, force: bool = False) -> CommandOutcome:
+        with self._lock:
+            if not arm:
+                was_armed = self.armed
+                self._disarm()
+                return CommandOutcome(ACCEPTED, "Disarmed" if was_armed else None)
+            if self.armed:
+                return CommandOutcome(ACCEPTED)
+            failures = prearm_failures(self._health(), self.failsafes.config)
+            if failures and not force:
+                return CommandOutcome(FAILED, failures[0])
+            drives = self.devices.drives
+            drives.clear_errors(LONG_AXIS_NODE)
+            drives.set_controller_mode(
+                LONG_AXIS_NODE, ControlMode.TORQUE_CONTROL, InputMode.PASSTHROUGH
+            )
+            drives.set_axis_state(LONG_AXIS_NODE, AxisState.CLOSED_LOOP_CONTROL)
+            self.controller.reset()
+            self.armed = True
+            self._switch(self.mode, self._t_s)
+            return CommandOutcome(ACCEPTED, "Armed" + (" (forced)" if failures else ""))
+
+    def set_mode(self, custom_mode: int) -> CommandOutcome:
+        with self._lock:
+            mode = self._modes.get(custom_mode)
+            if mode is None:
+                return CommandOutcome(DENIED, f"unknown mode {custom_mode}")
+            if mode is self.auto and not self.auto.mission.segments:
+                return CommandOutcome(DENIED, "AUTO: no mission loaded")
+            if mode is not self.mode or mode is self.auto:
+                self._switch(mode, self._t_s)
+            return CommandOutcome(ACCEPTED)
+
+    def change_speed(self, speed_m_s: float) -> CommandOutcome:
+        reason = check_speed_setpoint(speed_m_s, self.failsafes.config)
+        if reason is not None:
+            return CommandOutcome(DENIED, f"speed refused: {reason}")
+        with self._lock:
+            self.guided.set_speed(speed_m_s)
+            return CommandOutcome(ACCEPTED)
+
+    def velocity_setpoint(self, vx_m_s: float) -> CommandOutcome:
+        reason = check_speed_setpoint(vx_m_s, self.failsafes.config)
+        if reason is not None:
+            return CommandOutcome(DENIED, f"velocity refused: {reason}")
+        with self._lock:
+            if self.mode is not self.guided:
+                return CommandOutcome(DENIED, "velocity setpoints need GUIDED")
+            self.guided.set_velocity(self._t_s, vx_m_s)
+            return CommandOutcome(ACCEPTED)
+
+    def start_mission(self) -> CommandOutcome:
+        with self._lock:
+            if not self.auto.mission.segments:
+                return CommandOutcome(DENIED, "no mission loaded")
+            if not self.armed:
+                return CommandOutcome(DENIED, "arm before starting the mission")
+            self._switch(self.auto, self._t_s)
+            return CommandOutcome(ACCEPTED)
+
+    def upload_mission(self, mission: Mission) -> CommandOutcome:
+        for segment in mission.segments:
+            reason = check_speed_setpoint(segment.speed_m_s, self.failsafes.config)
+            if reason is not None:
+                return CommandOutcome(DENIED, f"mission refused: {reason}")
+        with self._lock:
+            self.auto.load(mission)
+            return CommandOutcome(ACCEPTED)
+
+    def mission(self) -> Mission:
+        return self.auto.mission
+
+    def gcs_heartbeat(self, wall_time_s: float) -> None:
+        self._gcs_heard_at = wall_time_s
+
+    def telemetry(self) -> Telemetry:
+        return self._telemetry
+
+    # --- telemetry --------------------------------------------------------------------------
+    def _build_telemetry(self, health: VehicleHealth) -> Telemetry:
+        est = self.estimator.estimate()
+        origin = self.config.origin
+        lat, lon = origin.to_lat_lon(*origin.to_north_east(est.x_m if est.health.ready else 0.0,
+                                                           0.0))
+        fix = self.devices.rtk.latest() if self.devices.rtk is not None else None
+        gga = fix.gga if fix is not None else None
+        drive = self.devices.drives.snapshot(LONG_AXIS_NODE)
+        status = MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
+        if health.estimator_diverged or not all(health.drives_healthy):
+            status = MAV_STATE_CRITICAL if self.armed else status
+        imu_snap = self.devices.imu.snapshot() if self.devices.imu is not None else None
+        sensors = SensorHealth(
+            imu_present=imu_snap is not None and imu_snap.found,
+            imu_healthy=imu_snap is not None and imu_snap.healthy,
+            gps_present=gga is not None,
+            gps_healthy=health.rtk_fix_quality >= self.failsafes.config.rtk_fix_min,
+            motors_present=all(health.drives_found),
+            motors_healthy=all(health.drives_healthy) and not any(health.drive_errors),
+            estimator_healthy=est.health.ready and not est.health.diverged,
+        )
+        return replace(
+            self._telemetry,
+            time_s=self._t_s,
+            armed=self.armed,
+            custom_mode=self.mode.number,
+            system_status=status,
+            x_m=_finite_or(est.x_m, 0.0),
+            vx_m_s=_finite_or(est.xd_m_s, 0.0),
+            phi_rad=_finite_or(est.phi_rad, 0.0),
+            phid_rad_s=_finite_or(est.phid_rad_s, 0.0),
+            lat_deg=lat,
+            lon_deg=lon,
+            alt_m=origin.altitude_msl_m,
+            gps_fix_type=GPS_FIX_BY_QUALITY.get(health.rtk_fix_quality, 0),
+            gps_satellites=(gga.satellites or 0) if gga is not None else 0,
+            gps_hdop=(gga.hdop or 0.0) if gga is not None else 0.0,
+            battery_voltage_v=drive.bus_voltage_v if drive.bus_voltage_v is not None else math.nan,
+            battery_current_a=drive.bus_current_a if drive.bus_current_a is not None else math.nan,
+            torque_nm=self._torque_nm,
+            reference_x_m=self._reference.x_m,
+            reference_v_m_s=self._reference.xd_m_s,
+            sensors=sensors,
+            controller=self.controller.name,
+            diagnostics=tuple((k[:10], v) for k, v in self._diagnostics.items()),
+        )
+
+    def publish_loop_stats(self, period_p99_us: float, overruns: int, load_pct: float) -> None:
+        """Loop statistics for SYS_STATUS (called by the service now and then)."""
+        self._telemetry = replace(self._telemetry, loop_period_p99_us=period_p99_us,
+                                  loop_overruns=overruns, loop_load_pct=load_pct)
+
+    def request_disarm(self, reason: str) -> None:
+        """Ask for a disarm at the next tick (safe from any thread, e.g. a watchdog)."""
+        self._disarm_request = reason
+
+    def shutdown(self) -> None:
+        """Disarm and leave the drives IDLE (the service calls it on the way out)."""
+        with self._lock, contextlib.suppress(CommandError):
+            self._disarm()
+
+
+def _finite_or(value: float, default: float) -> float:
+    return value if math.isfinite(value) else default
