@@ -57,6 +57,13 @@ class Telemetry:
     gps_satellites: int = 0
     gps_hdop: float = 0.0
     gps_time_s: float = 0.0
+    gps_speed_m_s: float = float("nan")
+    """GNSS ground speed (GPS_RAW_INT ``vel``); NaN = unknown."""
+    origin_lat_deg: float = float("nan")
+    origin_lon_deg: float = float("nan")
+    origin_alt_m: float = float("nan")
+    """The configured origin of the local frame (x = north); GLOBAL_POSITION_INT is this origin
+    moved ``x_m`` north. NaN = no origin configured (then the GNSS fix is reported, if any)."""
     battery_voltage_v: float = float("nan")
     battery_current_a: float = float("nan")
     torque_nm: float = 0.0
@@ -91,4 +98,6 @@ class VehicleCommands(Protocol):
     def mission(self) -> Mission: ...
 
     def gcs_heartbeat(self, wall_time_s: float) -> None:
-        """A GCS heartbeat arrived (feeds the GCS failsafe)."""
+        """A GCS heartbeat arrived (feeds the GCS failsafe). ``wall_time_s`` is the endpoint's
+        real-time clock (its ``time_fn``, ``time.monotonic`` by default), never simulated time.
+        With signing on, only correctly signed heartbeats are reported."""
