@@ -11,6 +11,7 @@ import logging
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -44,6 +45,7 @@ LOG_COLUMNS = (
 DIAGNOSTIC_COLUMNS = ("S", "S1", "S2", "Sd1", "Sd2", "mu1", "mu2", "eta1", "eta2", "u_raw",
                       "sat", "s1", "s2", "eta", "v_ref", "phi_ref", "i")
 STATS_EVERY_S = 1.0
+LOCKSTEP_FIRST_WAIT_S = 0.02  # wall time to wait for the last drive before trying the others
 SAVE_DEBOUNCE_S = 0.5
 
 
@@ -154,16 +156,8 @@ def _run(vehicle: Vehicle, endpoint: MavlinkEndpoint, drives: CanDriveClient,
     writer = _open_log(config, vehicle, on_full="wait" if lockstep else "drop")
     clock: Clock
     if lockstep:
-        frames = [drives.snapshot(LONG_AXIS_NODE).encoder_frames]
-
-        def wait_for_encoder(timeout_s: float) -> bool:
-            snap = drives.wait_for_encoder(LONG_AXIS_NODE, timeout_s, after_frames=frames[0])
-            if snap is None:
-                return False
-            frames[0] = snap.encoder_frames
-            return True
-
-        clock = LockstepClock(rate_hz, wait_for_encoder)
+        wait_for_step = _lockstep_waiter(drives, vehicle.devices.nodes)
+        clock = LockstepClock(rate_hz, wait_for_step)
     else:
         clock = WallClock(rate_hz)
     watchdog = None
@@ -198,6 +192,31 @@ def _run(vehicle: Vehicle, endpoint: MavlinkEndpoint, drives: CanDriveClient,
         if writer is not None:
             writer.close()
     return 0
+
+
+def _lockstep_waiter(drives: CanDriveClient, nodes: tuple[int, ...]) -> Callable[[float], bool]:
+    """``wait(timeout_s) -> bool``: the simulator answered the last torque command.
+
+    It answers every command with one encoder frame per drive, in ascending node order, so
+    the highest node's frame means the whole period has arrived. A drive that is rebooting
+    sends none: then any other drive's frame marks the period too."""
+    order = sorted(nodes, reverse=True)
+    seen = {n: drives.snapshot(n).encoder_frames for n in order}
+
+    def refresh() -> bool:
+        for n in order:
+            seen[n] = drives.snapshot(n).encoder_frames
+        return True
+
+    def wait(timeout_s: float) -> bool:
+        if drives.wait_for_encoder(order[0], LOCKSTEP_FIRST_WAIT_S, after_frames=seen[order[0]]):
+            return refresh()
+        for node in order[1:]:
+            if drives.wait_for_encoder(node, timeout_s, after_frames=seen[node]):
+                return refresh()
+        return False
+
+    return wait
 
 
 def _open_log(

@@ -222,6 +222,7 @@ class Vehicle:
     def _disarm(self) -> None:
         self.armed = False
         self._torque_nm = 0.0
+        self._telemetry = replace(self._telemetry, armed=False, system_status=MAV_STATE_STANDBY)
         drives = self.devices.drives
         drives.set_input_torque(LONG_AXIS_NODE, 0.0)
         drives.set_axis_state(LONG_AXIS_NODE, AxisState.IDLE)

@@ -6,13 +6,17 @@ import json
 import os
 import select
 import signal
+import socket
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+from pymavlink import mavutil
 
 import sim_bridge
 
@@ -107,3 +111,146 @@ def serve(tmp_path: Path) -> Iterator[Callable[..., Served]]:
             s.proc.stdout.close()
         if isinstance(hub_pid, int) and pid_alive(hub_pid):
             os.kill(hub_pid, signal.SIGKILL)
+
+
+# --- the onboard service against a simulator, with a pymavlink GCS ----------------------------
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Onboard:
+    """A running onboard service and a GCS connection to it."""
+
+    def __init__(self, endpoints: Path, workdir: Path, env: dict[str, str], *extra: str) -> None:
+        self.port = free_udp_port()
+        self.workdir = workdir
+        self.stderr_path = workdir / f"onboard-{self.port}.stderr"
+        self.gcs = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{self.port}", source_system=255, source_component=190
+        )
+        self._send_lock = threading.Lock()
+        self._beating = threading.Event()
+        self._closed = threading.Event()
+        self._beat_thread: threading.Thread | None = None
+        with open(self.stderr_path, "wb") as err:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "onboard", "run", "--sim-endpoints", str(endpoints),
+                 "--mavlink", f"udpout:127.0.0.1:{self.port}", *extra],
+                stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL, env=env,
+            )
+
+    @property
+    def stderr(self) -> str:
+        return self.stderr_path.read_text(errors="replace")
+
+    def heartbeat(self, timeout_s: float = 20.0) -> Any:
+        msg = self.gcs.wait_heartbeat(timeout=timeout_s)
+        assert msg is not None, f"no heartbeat: {self.stderr[-2000:]}"
+        return msg
+
+    def send_gcs_heartbeat(self) -> None:
+        with self._send_lock:
+            self.gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                                        mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def start_heartbeats(self) -> None:
+        """Send GCS heartbeats at 1 Hz (as a ground station does) until ``stop_heartbeats``."""
+        self._beating.set()
+        if self._beat_thread is None:
+            self._beat_thread = threading.Thread(target=self._beat, daemon=True)
+            self._beat_thread.start()
+
+    def stop_heartbeats(self) -> None:
+        self._beating.clear()
+
+    def _beat(self) -> None:
+        while not self._closed.wait(1.0):
+            if self._beating.is_set():
+                self.send_gcs_heartbeat()
+
+    def command(self, command: int, *params: float, timeout_s: float = 5.0) -> tuple[int | None,
+                                                                                     list[str]]:
+        """COMMAND_LONG; returns (result, STATUSTEXTs seen meanwhile)."""
+        values = [*params, *([0.0] * (7 - len(params)))]
+        with self._send_lock:
+            self.gcs.mav.command_long_send(1, 1, command, 0, *values)
+        texts: list[str] = []
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            msg = self.gcs.recv_match(type=["COMMAND_ACK", "STATUSTEXT"], blocking=True,
+                                      timeout=0.5)
+            if msg is None:
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                texts.append(msg.text)
+            elif msg.command == command:
+                return int(msg.result), texts + self._texts_for(0.5)
+        return None, texts
+
+    def _texts_for(self, seconds: float) -> list[str]:
+        """STATUSTEXTs arriving within ``seconds`` (they are queued after the ACK)."""
+        texts = []
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            msg = self.gcs.recv_match(type="STATUSTEXT", blocking=True, timeout=0.1)
+            if msg is not None:
+                texts.append(msg.text)
+        return texts
+
+    def wait_vehicle_time(self, seconds: float, timeout_s: float = 120.0) -> Any:
+        """The LOCAL_POSITION_NED ``seconds`` of vehicle time from now."""
+        start = None
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            msg = self.gcs.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1.0)
+            if msg is None:
+                continue
+            start = msg.time_boot_ms if start is None else start
+            if msg.time_boot_ms - start >= seconds * 1000.0:
+                return msg
+        raise AssertionError("vehicle time did not advance")
+
+    def arm_when_ready(self, timeout_s: float = 40.0) -> list[str]:
+        """Arm as soon as the prearm checks pass; returns the refusals seen before."""
+        refusals: list[str] = []
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.send_gcs_heartbeat()
+            result, texts = self.command(400, 1.0)
+            if result == 0:
+                return refusals
+            refusals += texts
+            time.sleep(0.5)
+        raise AssertionError(f"could not arm within {timeout_s} s: {refusals[-3:]}")
+
+    def stop(self) -> int:
+        self._closed.set()
+        if self._beat_thread is not None:
+            self._beat_thread.join(timeout=2.0)
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.gcs.close()
+        return int(self.proc.returncode)
+
+
+@pytest.fixture
+def onboard(tmp_path: Path) -> Iterator[Callable[..., Onboard]]:
+    """``onboard(endpoints_path, *extra_args)`` starts ``spherepilot-onboard run``."""
+    started: list[Onboard] = []
+
+    def start(endpoints: Path, *extra: str) -> Onboard:
+        vehicle = Onboard(endpoints, tmp_path, child_env(), *extra)
+        started.append(vehicle)
+        return vehicle
+
+    yield start
+    for vehicle in started:
+        vehicle.stop()
