@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import vcan_bench
+from bench import loop_bench, stack_bench, vcan_bench
 from onboard.control.registry import CONTROLLER_NAMES, make_controller
 from onboard.msgs import PlanarState, Reference
 from sim_bridge.desk import DeskSetup, run_experiment
@@ -60,6 +60,13 @@ def main() -> None:
         "can_rtt_us_p50": "us, virtual CAN round trip between two processes via the hub",
         "can_rtt_us_p99": "us, as can_rtt_us_p50, 99th percentile",
         "can_throughput_frames_per_s": "classic frames/s one way through the hub",
+        "estimator_step_us": "us, EKF predict + one encoder update (p50/p99)",
+        "loop_500hz": "wall-clock loop at 500 Hz for 10 s, estimator + F-AIHSMC as the tick",
+        "loop_1khz": "wall-clock loop at 1 kHz for 10 s, estimator + F-AIHSMC as the tick",
+        "tick_compute_us_p50": "us, whole onboard tick (read, estimate, control, write, log) in "
+                               "the lockstep full stack, from the onboard log",
+        "lockstep_speed_x_realtime": "vehicle s per wall s, serve --lockstep + onboard run + "
+                                     "GCS, GUIDED 3 m/s",
     }
     step_us: dict[str, dict[str, float]] = {}
     desk_speed: dict[str, float] = {}
@@ -71,6 +78,17 @@ def main() -> None:
             f"{name:<10} {step_us[name]['p50']:>12.1f} {step_us[name]['p99']:>12.1f} "
             f"{desk_speed[name]:>16.1f}"
         )
+    estimator = loop_bench.estimator_step_us()
+    print(f"{'estimator_step_us':<32} {estimator['p50']:>12.1f} (p99 {estimator['p99']:.1f})")
+    loops = {key: loop_bench.wall_loop(rate, 10.0)
+             for key, rate in (("loop_500hz", 500.0), ("loop_1khz", 1000.0))}
+    for key, figures in loops.items():
+        print(f"{key:<32} period p99 {figures['period_p99_us']:.1f} us, "
+              f"overruns {figures['overrun_pct']:.3f} %, compute p50 "
+              f"{figures['compute_p50_us']:.1f} us")
+    stack = stack_bench.run()
+    for key, value in stack.items():
+        print(f"{key:<32} {value:>12.1f}")
     can_figures = vcan_bench.run()
     for key, value in can_figures.items():
         print(f"{key:<32} {value:>12.1f}")
@@ -79,6 +97,9 @@ def main() -> None:
         "units": units,
         "control_step_us": step_us,
         "desk_speed_x_realtime": desk_speed,
+        "estimator_step_us": estimator,
+        **loops,
+        **stack,
         **can_figures,
     }
     RESULTS_PATH.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")

@@ -19,11 +19,14 @@
     imu_pitch_sign = -1.0  # Xsens ENU pitch is nose-down positive: pitch = -phi (x forward)
     rtk_delay_s = 0.025  # RTK latency (the fix describes the robot this long ago)
 
-Relative paths are relative to the configuration file. Every table is optional.
+Relative paths are relative to the configuration file. Every table is optional. Without
+``[storage]`` the parameters and logs live in ``$XDG_STATE_HOME/spherepilot`` (by default
+``~/.local/state/spherepilot``).
 """
 
 from __future__ import annotations
 
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,8 +63,8 @@ class VehicleConfig:
     mavlink_urls: tuple[str, ...] = (DEFAULT_MAVLINK_URL,)
     sysid: int = 1
     realtime: bool = False
-    params_path: Path | None = None
-    log_dir: Path | None = None
+    params_path: Path | None = field(default_factory=lambda: state_dir() / "params.parm")
+    log_dir: Path | None = field(default_factory=lambda: state_dir() / "logs")
     origin: GeoOrigin = field(default_factory=GeoOrigin)
     mounting: Mounting = field(default_factory=Mounting)
 
@@ -93,11 +96,19 @@ class VehicleConfig:
             mavlink_urls=urls,
             sysid=sysid,
             realtime=tables["loop"].get("realtime", False),
-            params_path=base / store["params"] if "params" in store else None,
-            log_dir=base / store["log_dir"] if "log_dir" in store else None,
+            params_path=(
+                base / store["params"] if "params" in store else state_dir() / "params.parm"
+            ),
+            log_dir=base / store["log_dir"] if "log_dir" in store else state_dir() / "logs",
             origin=origin,
             mounting=mounting,
         )
+
+
+def state_dir() -> Path:
+    """Where the service keeps its state by default (XDG base directory spec)."""
+    root = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(root) / "spherepilot"
 
 
 def _origin_fields(table: dict[str, Any]) -> dict[str, Any]:

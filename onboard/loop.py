@@ -47,6 +47,8 @@ class LoopTimer:
         self._period_count = 0
         self._last_start: float | None = None
         self._start = 0.0
+        self.last_compute_s = 0.0
+        """Compute time of the previous tick (s), for the log."""
 
     def begin(self) -> None:
         """Mark the start of a tick's work."""
@@ -62,6 +64,7 @@ class LoopTimer:
         compute = self._time_fn() - self._start
         self._computes[self._count % STATS_WINDOW] = compute
         self._count += 1
+        self.last_compute_s = compute
         return compute
 
     def stats(self, overruns: int) -> LoopStats:

@@ -108,6 +108,7 @@ def run_service(options: ServiceOptions) -> int:
     store = all_params()
     saver = None
     if config.params_path is not None:
+        config.params_path.parent.mkdir(parents=True, exist_ok=True)
         if config.params_path.exists():
             report = store.load(config.params_path)
             log.info("parameters: %s", report.summary())
@@ -153,7 +154,9 @@ def _run(vehicle: Vehicle, endpoint: MavlinkEndpoint, drives: CanDriveClient,
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.set())
-    writer = _open_log(config, vehicle, on_full="wait" if lockstep else "drop")
+    timer_holder: list[ControlLoop] = []
+    writer = _open_log(config, vehicle, "wait" if lockstep else "drop",
+                       lambda: timer_holder[0].timer.last_compute_s if timer_holder else 0.0)
     clock: Clock
     if lockstep:
         wait_for_step = _lockstep_waiter(drives, vehicle.devices.nodes)
@@ -178,6 +181,7 @@ def _run(vehicle: Vehicle, endpoint: MavlinkEndpoint, drives: CanDriveClient,
             vehicle.publish_loop_stats(s.period_p99_us, s.overruns, s.load_pct)
 
     loop = ControlLoop(clock, tick, on_clock_lost=lambda: _clock_lost(vehicle))
+    timer_holder.append(loop)
     endpoint.start()
     if watchdog is not None:
         watchdog.start()
@@ -220,8 +224,13 @@ def _lockstep_waiter(drives: CanDriveClient, nodes: tuple[int, ...]) -> Callable
 
 
 def _open_log(
-    config: VehicleConfig, vehicle: Vehicle, on_full: Literal["drop", "wait"]
+    config: VehicleConfig,
+    vehicle: Vehicle,
+    on_full: Literal["drop", "wait"],
+    compute_s: Callable[[], float],
 ) -> LogWriter | None:
+    """The onboard log (one file per service run); ``compute_s`` gives the previous tick's
+    compute time."""
     if config.log_dir is None:
         return None
     config.log_dir.mkdir(parents=True, exist_ok=True)
@@ -237,7 +246,8 @@ def _open_log(
             t_s, est.x_m, est.xd_m_s, est.phi_rad, est.phid_rad_s, est.d_m_s2,
             reference.x_m, reference.xd_m_s, reference.xdd_m_s2, torque,
             raw["enc_pos_rad"], raw["enc_vel_rad_s"], raw["imu_pitch_rad"],
-            1.0 if vehicle.armed else 0.0, float(vehicle.mode.number), 0.0,
+            1.0 if vehicle.armed else 0.0, float(vehicle.mode.number),
+            compute_s() * 1e6,
             *(diag.get(name, float("nan")) for name in DIAGNOSTIC_COLUMNS),
         ])
 

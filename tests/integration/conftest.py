@@ -138,7 +138,8 @@ class Onboard:
         with open(self.stderr_path, "wb") as err:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "onboard", "run", "--sim-endpoints", str(endpoints),
-                 "--mavlink", f"udpout:127.0.0.1:{self.port}", *extra],
+                 "--mavlink", f"udpout:127.0.0.1:{self.port}",
+                 "--log-dir", str(workdir / "logs"), *extra],
                 stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL, env=env,
             )
 
