@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench lint venv clean
+.PHONY: demo test bench lint venv clean mavproxy-check
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.run
+
+# MAVProxy (and its opencv/vtk dependencies) in .venv, then the MAVProxy flight test.
+mavproxy-check: $(STAMP)
+	$(BIN)/python -m pip install --quiet MAVProxy
+	$(BIN)/python -m pytest -q tests/integration/test_mavproxy.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check onboard ground sim_bridge tests bench
