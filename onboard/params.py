@@ -16,10 +16,8 @@ from __future__ import annotations
 
 import math
 import numbers
-import os
 import re
 import struct
-import tempfile
 import threading
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -27,6 +25,7 @@ from pathlib import Path
 from typing import SupportsFloat
 
 from onboard.errors import ConfigError
+from onboard.fileio import write_atomically
 
 NAME_MAX_CHARS = 16  # MAVLink param_id is char[16]
 _NAME_RE = re.compile(r"[A-Z][A-Z0-9_]*")
@@ -395,32 +394,7 @@ def _snap_to_bounds(p: Param, value: SupportsFloat) -> SupportsFloat:
 
 def _write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` so that a crash leaves the old file or the new one, whole."""
-    directory = path.parent if str(path.parent) else Path(".")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+        write_atomically(path, text)
     except OSError as exc:
         raise ConfigError(f"cannot write parameter file {path}: {exc.strerror or exc}") from exc
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise ConfigError(f"cannot write parameter file {path}: {exc.strerror or exc}") from exc
-    _fsync_dir(directory)
-
-
-def _fsync_dir(directory: Path) -> None:
-    """Make the rename durable (best effort: not every platform can open a directory)."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)

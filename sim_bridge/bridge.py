@@ -28,7 +28,6 @@ import contextlib
 import json
 import logging
 import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -37,6 +36,7 @@ from typing import Any, Literal
 
 import can
 
+from onboard.fileio import write_atomically
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.emulators.pty import PtyPort
 from sim_bridge.hub_process import HubProcess, HubStartError
@@ -73,22 +73,6 @@ class BridgeConfig:
             raise ValueError("speedup must be > 0")
         if self.duration_s is not None and not self.duration_s > 0.0:
             raise ValueError("duration must be > 0")
-
-
-def write_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same directory + os.replace."""
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 class Bridge:

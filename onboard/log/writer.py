@@ -25,6 +25,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from onboard.fileio import fsync_dir
 from onboard.log.format import (
     MAX_PAYLOAD_BYTES,
     Column,
@@ -87,7 +88,7 @@ class LogWriter:
             self._closed = True
             self._raise_error()
         if fsync:  # the new directory entry must survive a power cut too
-            _fsync_dir(self.path.parent)
+            fsync_dir(self.path.parent)
         self._n = 0
         self._t0 = 0.0
         pool = max_pending_blocks + 1 if background else 1
@@ -219,17 +220,3 @@ class LogWriter:
             raise LogFormatError(
                 f"cannot write log {self.path}: {self._error.strerror or self._error}"
             )
-
-
-def _fsync_dir(directory: Path) -> None:
-    """Best effort: not every platform can open a directory."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.bridge import BridgeConfig, write_atomically
+from onboard.fileio import write_atomically
+from sim_bridge.bridge import BridgeConfig
 
 
 def test_write_atomically_replaces_and_leaves_no_temp_file(tmp_path: Path) -> None:
