@@ -22,6 +22,7 @@ from onboard.drivers import CanDriveClient, ImuReader, RtkReader
 from onboard.errors import CommandError, SpherePilotError
 from onboard.estimation import PlanarEstimator
 from onboard.mavlink.vehicle_api import CommandOutcome, SensorHealth, Telemetry
+from onboard.model import NominalModel
 from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
 from onboard.msgs import Reference
 from onboard.params import ParamStore
@@ -88,6 +89,7 @@ class Vehicle:
         self.mode: Mode = self.hold
         self._mode_started = False
         self.controller: Controller = make_controller_from_params(params)
+        self._balance = NominalModel()
         self._controller_stale = False
         params.subscribe("", self._on_param_change)
         self.failsafes = Failsafes(safety_config(params))
@@ -351,6 +353,7 @@ class Vehicle:
             torque_nm=self._torque_nm,
             reference_x_m=self._reference.x_m,
             reference_v_m_s=self._reference.xd_m_s,
+            reference_phi_rad=self._balance.balance_angle_rad(self._reference.xd_m_s),
             sensors=sensors,
             controller=self.controller.name,
             diagnostics=tuple((k[:10], v) for k, v in self._diagnostics.items()),

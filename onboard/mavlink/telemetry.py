@@ -203,7 +203,12 @@ def named_values(t: Telemetry) -> list[tuple[str, float]]:
     """Controller internals: torque and reference first, then the controller's diagnostics
     (names cut to 10 characters, first occurrence wins)."""
     out: dict[str, float] = {}
-    core = (("tau_nm", t.torque_nm), ("x_ref_m", t.reference_x_m), ("v_ref_m_s", t.reference_v_m_s))
+    core = (
+        ("tau_nm", t.torque_nm),
+        ("x_ref_m", t.reference_x_m),
+        ("v_ref_m_s", t.reference_v_m_s),
+        ("phi_ref", t.reference_phi_rad),
+    )
     for name, value in (*core, *t.diagnostics):
         key = str(name)[:NAME_CHARS]
         if key and key not in out:

@@ -69,6 +69,8 @@ class Telemetry:
     torque_nm: float = 0.0
     reference_x_m: float = 0.0
     reference_v_m_s: float = 0.0
+    reference_phi_rad: float = 0.0
+    """The pendulum reference: the nominal balance angle at the reference speed (eq. 13)."""
     loop_period_p99_us: float = 0.0
     loop_overruns: int = 0
     loop_load_pct: float = 0.0
