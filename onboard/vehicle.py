@@ -9,6 +9,7 @@ holds only for its decision phase.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import threading
 import time
@@ -37,6 +38,7 @@ from onboard.safety import (
 )
 from onboard.sensor_inputs import SensorInputs
 
+log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 3, 4, 5
@@ -154,7 +156,15 @@ class Vehicle:
                 self._reference = self.mode.update(t_s, planar)
             torque, self._diagnostics = 0.0, {}
             if self.armed:
-                torque, self._diagnostics = self.controller.step(planar, self._reference, self.dt_s)
+                try:
+                    torque, self._diagnostics = self.controller.step(
+                        planar, self._reference, self.dt_s
+                    )
+                except Exception as exc:  # a controller bug must stop the motor, not the loop
+                    log.exception("controller %s failed", self.controller.name)
+                    self._statustext(2, f"controller failed ({type(exc).__name__}): disarming")
+                    self._disarm()
+                    torque = 0.0
         self._torque_nm = torque if math.isfinite(torque) else 0.0
         self.devices.drives.set_input_torque(LONG_AXIS_NODE, self._torque_nm)
         if self.log_row is not None:

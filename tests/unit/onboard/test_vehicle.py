@@ -1,0 +1,135 @@
+"""The vehicle's decisions with fake drives: arming checks, failsafes, command validation."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+from typing import Any
+
+import pytest
+
+from onboard.config import VehicleConfig
+from onboard.estimation import EstimatorParams, PlanarEstimator
+from onboard.modes import Mission, SpeedSegment
+from onboard.service import all_params
+from onboard.vehicle import ACCEPTED, DENIED, FAILED, Devices, Vehicle
+
+
+class FakeDrives:
+    """Records commands; ``healthy`` toggles the drives' health."""
+
+    def __init__(self) -> None:
+        self.healthy = True
+        self.commands: list[tuple[str, Any]] = []
+
+    def snapshot(self, node: int) -> SimpleNamespace:
+        return SimpleNamespace(encoder_frames=0, pos_rad=None, vel_rad_s=None, found=True,
+                               healthy=self.healthy, axis_error=0, bus_voltage_v=24.0,
+                               bus_current_a=0.5)
+
+    def set_input_torque(self, node: int, torque: float) -> bool:
+        self.commands.append(("torque", torque))
+        return True
+
+    def set_axis_state(self, node: int, state: Any) -> bool:
+        self.commands.append(("state", int(state)))
+        return True
+
+    def set_controller_mode(self, node: int, *modes: Any) -> bool:
+        return True
+
+    def clear_errors(self, node: int) -> bool:
+        return True
+
+
+def make_vehicle() -> tuple[Vehicle, FakeDrives, list[str]]:
+    drives = FakeDrives()
+    texts: list[str] = []
+    vehicle = Vehicle(
+        VehicleConfig(params_path=None, log_dir=None),
+        Devices(drives, None, None, (0, 1)),  # type: ignore[arg-type]
+        PlanarEstimator(EstimatorParams()),
+        all_params(),
+        rate_hz=500.0,
+        statustext=lambda severity, text: texts.append(text),
+    )
+    return vehicle, drives, texts
+
+
+def test_given_no_estimate_then_arming_fails_with_prearm_texts() -> None:
+    vehicle, _, _ = make_vehicle()
+    outcome = vehicle.arm(True)
+    assert outcome.result == FAILED and outcome.text is not None
+    assert outcome.text.startswith("PreArm: ")
+    assert not vehicle.armed
+
+
+def test_given_a_forced_arm_then_drive_timeout_disarms_and_idles_the_drive() -> None:
+    vehicle, drives, texts = make_vehicle()
+    assert vehicle.arm(True, force=True).result == ACCEPTED
+    assert ("state", 8) in drives.commands  # CLOSED_LOOP_CONTROL
+    drives.healthy = False
+    vehicle.tick(0.002)
+    assert not vehicle.armed
+    assert ("state", 1) in drives.commands  # IDLE
+    assert any("drive 0 timeout" in t for t in texts)
+    assert drives.commands[-1] == ("torque", 0.0)
+
+
+def test_given_a_failing_controller_then_the_vehicle_disarms_instead_of_crashing() -> None:
+    vehicle, drives, texts = make_vehicle()
+    vehicle.arm(True, force=True)
+
+    class Broken:
+        name = "broken"
+
+        def reset(self) -> None: ...
+
+        def step(self, *args: Any) -> tuple[float, dict[str, float]]:
+            raise ZeroDivisionError
+
+    vehicle.controller = Broken()  # type: ignore[assignment]
+    vehicle.failsafes.evaluate = lambda *args: None  # type: ignore[method-assign]
+    vehicle.tick(0.002)
+    assert not vehicle.armed
+    assert any("controller failed" in t for t in texts)
+
+
+@pytest.mark.parametrize("speed", [50.0, math.nan, math.inf, -9.0])
+def test_given_bad_speeds_then_denied_with_a_reason(speed: float) -> None:
+    vehicle, _, _ = make_vehicle()
+    outcome = vehicle.change_speed(speed)
+    assert outcome.result == DENIED and outcome.text
+
+
+def test_given_modes_then_unknown_and_empty_auto_are_denied() -> None:
+    vehicle, _, _ = make_vehicle()
+    assert vehicle.set_mode(99).result == DENIED
+    assert vehicle.set_mode(10).result == DENIED  # no mission
+    assert vehicle.velocity_setpoint(1.0).result == DENIED  # not GUIDED
+    assert vehicle.set_mode(15).result == ACCEPTED
+    assert vehicle.velocity_setpoint(1.0).result == ACCEPTED
+    mission = Mission((SpeedSegment(3.0, duration_s=20.0),))
+    assert vehicle.upload_mission(mission).result == ACCEPTED
+    assert vehicle.set_mode(10).result == ACCEPTED
+    bad = Mission((SpeedSegment(30.0, duration_s=1.0),))
+    assert vehicle.upload_mission(bad).result == DENIED
+
+
+def test_given_a_gain_change_while_armed_then_it_waits_for_disarm() -> None:
+    vehicle, _, texts = make_vehicle()
+    vehicle.arm(True, force=True)
+    before = vehicle.controller
+    assert vehicle.params.set("FAI_K1", 0.8).accepted
+    assert vehicle.controller is before
+    assert any("takes effect when disarmed" in t for t in texts)
+    vehicle.arm(False)
+    assert vehicle.controller is not before
+
+
+def test_given_a_watchdog_request_then_the_next_tick_disarms() -> None:
+    vehicle, _, texts = make_vehicle()
+    vehicle.arm(True, force=True)
+    vehicle.request_disarm("control loop stalled for 250 ms")
+    vehicle.tick(0.002)
+    assert not vehicle.armed and any("stalled" in t for t in texts)
