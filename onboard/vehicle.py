@@ -44,6 +44,7 @@ ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 3, 4, 5
 GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
 TELEMETRY_HZ = 50.0
+BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,6 +104,7 @@ class Vehicle:
         self._seen = {"encoder": -1, "imu": -1, "rtk": -1.0}
         self._telemetry = Telemetry()
         self._telemetry_every = max(1, round(rate_hz / TELEMETRY_HZ))
+        self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
         self.loop_healthy = True
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan}
@@ -172,6 +174,8 @@ class Vehicle:
         self._ticks += 1
         if self._ticks % self._telemetry_every == 0:
             self._telemetry = self._build_telemetry(health)
+        if self._ticks % self._bus_poll_every == 0:
+            self.devices.drives.request_bus_voltage(LONG_AXIS_NODE)
 
     def _read_sensors(self, t_s: float) -> None:
         drive = self.devices.drives.snapshot(LONG_AXIS_NODE)

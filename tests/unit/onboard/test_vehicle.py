@@ -41,6 +41,9 @@ class FakeDrives:
     def clear_errors(self, node: int) -> bool:
         return True
 
+    def request_bus_voltage(self, node: int) -> bool:
+        return True
+
 
 def make_vehicle() -> tuple[Vehicle, FakeDrives, list[str]]:
     drives = FakeDrives()
