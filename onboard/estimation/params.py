@@ -84,8 +84,11 @@ class EstimatorParams:
     """Chi-square gate probability for IMU innovations."""
     rtk_gate_prob: float = 0.999
     """Chi-square gate probability for RTK position (dof 1) and speed (dof 1) separately."""
-    nis_recent_samples: float = 200.0
-    """Time constant (samples) of the exponentially weighted recent NIS per sensor."""
+    nis_recent_samples: float = 2500.0
+    """Time constant (samples) of the exponentially weighted recent NIS per sensor: 5 s at
+    500 Hz, so that divergence means a SUSTAINED inconsistency (as EKF3's innovation checks),
+    not the 0.25 s of model error while the robot flies over a ramp (full-stack runs on the
+    paper course disarmed at D1 with 0.4 s)."""
     nis_cap_factor: float = 10.0
     """A NIS sample enters the recent average capped at this times the gate."""
     diverged_nis_per_dof: float = 20.0
