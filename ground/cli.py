@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from importlib.metadata import PackageNotFoundError, version
 from typing import NoReturn
 
-from ground import cli_params, commands
+from ground import cli_logs, cli_params, commands, run_command
 from ground.cli_common import PROG, add_json, add_link_options, emit, vehicle_link
 from ground.errors import EXIT_USAGE, GcsError, InputError
 
@@ -197,10 +197,54 @@ def _add_params(sub: argparse._SubParsersAction[_Parser]) -> None:
         q.set_defaults(handler=handler)
 
 
+# --- run / logs / demo -----------------------------------------------------------------------
+def _experiment_args(p: _Parser, *, default_exp: int | None) -> None:
+    if default_exp is None:
+        p.add_argument("--exp", type=int, choices=(1, 2, 3), required=True,
+                       help="the paper's experiment: 1 (3.0 m/s), 2 (3.5 m/s), 3 (4.0 m/s)")
+    else:
+        p.add_argument("--exp", type=int, choices=(1, 2, 3), default=default_exp,
+                       help=f"the paper's experiment (default {default_exp})")
+    p.add_argument("--controller", choices=tuple(run_command.CONTROLLERS), default=None,
+                   help="set CTL_TYPE first (default: keep the vehicle's controller)")
+    run_command.add_catalog_option(p)
+
+
+def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
+    p = _subcommand(sub, "run", "run one of the paper's experiments, log it, report",
+                    "Upload the experiment's speed profile, arm, AUTO, wait for the end, HOLD, "
+                    "disarm; log a tlog of both directions into the run catalog and print the "
+                    "indicators from telemetry beside the paper's (progress on stderr).")
+    _experiment_args(p, default_exp=None)
+    p.set_defaults(handler=run_command.run_handler)
+
+
+def _add_logs(sub: argparse._SubParsersAction[_Parser]) -> None:
+    p = sub.add_parser("logs", help="the run catalog: list, show, report, export, plot, compare",
+                       description="Runs recorded by `run` and `demo` and their tlogs.")
+    actions = p.add_subparsers(dest="action", metavar="ACTION", required=True,
+                               parser_class=_Parser)
+    cli_logs.add_logs_actions(actions, _subcommand)
+
+
+def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
+    p = _subcommand(sub, "demo", "simulator + onboard service here, then `run` through them",
+                    "Start spherepilot-sim serve and the onboard service as processes on this "
+                    "machine, run the experiment through the whole stack (CAN, serial, "
+                    "MAVLink), plot it, leave the run in the catalog, stop everything.")
+    _experiment_args(p, default_exp=1)
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--lockstep", dest="realtime", action="store_false", default=False,
+                       help="the simulator steps with the controller (default)")
+    clock.add_argument("--realtime", dest="realtime", action="store_true",
+                       help="the simulator runs on the wall clock")
+    p.set_defaults(handler=run_command.demo_handler)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = _Parser(prog=PROG, description="SpherePilot ground station over MAVLink 2: "
-                     "status, arm, mode, speed, stop, params")
+                     "status, arm, mode, speed, stop, params, run, logs, demo")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     add_link_options(parser, top=True)
     add_json(parser, top=True)
@@ -213,6 +257,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_speed(sub)
     _add_stop(sub)
     _add_params(sub)
+    _add_run(sub)
+    _add_logs(sub)
+    _add_demo(sub)
     return parser
 
 

@@ -1,0 +1,162 @@
+"""``spherepilot-gcs logs {list,show,report,export,plot,compare}``: the run catalog and tlogs."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from ground.cli_common import emit, finite
+from ground.errors import GcsError, InputError
+from ground.run_command import open_catalog
+from ground.runlog import Run, RunCatalog, RunLogError
+
+
+def _show(catalog: RunCatalog, run_id: str) -> Run:
+    try:
+        return catalog.show(run_id)
+    except RunLogError as exc:
+        raise InputError(str(exc)) from exc
+
+
+def _tlog(run: Run) -> Path:
+    if run.tlog is None or not run.tlog.is_file():
+        raise GcsError(f"run {run.id} has no tlog on disk ({run.tlog})")
+    return run.tlog
+
+
+def _experiment(run: Run) -> int:
+    if run.experiment not in (1, 2, 3):
+        raise InputError(f"run {run.id} is not one of the paper's experiments 1-3")
+    return int(run.experiment)  # type: ignore[arg-type]
+
+
+def _report(run: Run) -> dict[str, Any]:
+    """The stored indicators, else computed from the tlog (e.g. an aborted run)."""
+    if run.indicators:
+        return dict(run.indicators)
+    from ground.analysis.telemetry import TelemetryError, telemetry_indicators
+
+    try:
+        report = telemetry_indicators(_tlog(run), _experiment(run), controller=run.controller,
+                                      sysid=run.vehicle_sysid)
+    except TelemetryError as exc:
+        raise GcsError(f"run {run.id}: no indicators from its tlog: {exc}") from exc
+    report["run_id"], report["tlog"] = run.id, str(run.tlog)
+    return report
+
+
+def list_runs(args: argparse.Namespace) -> int:
+    with open_catalog(args) as catalog:
+        runs = catalog.list(args.limit)
+    rows = [{"id": r.id, "started": r.started, "ended": r.ended, "experiment": r.experiment,
+             "controller": r.controller, "outcome": r.outcome,
+             "converged": (r.indicators or {}).get("converged"),
+             "tlog": None if r.tlog is None else str(r.tlog)} for r in runs]
+    lines = [f"{'id':<22} {'started':<25} {'exp':>3}  {'controller':<10} outcome"]
+    lines += [f"{r['id']:<22} {r['started']:<25} {r['experiment'] or '-'!s:>3}  "
+              f"{r['controller'] or '?':<10} {r['outcome']}" for r in rows]
+    emit(args, rows, "\n".join(lines) if rows else "no runs in the catalog")
+    return 0
+
+
+def show_run(args: argparse.Namespace) -> int:
+    with open_catalog(args) as catalog:
+        run = _show(catalog, args.run)
+    doc = run.to_json()
+    human = "\n".join([
+        f"run        {run.id}", f"started    {run.started}", f"ended      {run.ended or '-'}",
+        f"outcome    {run.outcome}", f"vehicle    {run.vehicle_sysid} {run.vehicle}",
+        f"experiment {run.experiment}", f"controller {run.controller or '?'}",
+        f"tlog       {run.tlog}",
+        *[f"{kind:<10} {', '.join(map(str, paths))}" for kind, paths in run.paths.items()
+          if kind != "tlog"],
+        f"converged  {(run.indicators or {}).get('converged', '-')}",
+    ])
+    emit(args, doc, human)
+    return 0
+
+
+def report_run(args: argparse.Namespace) -> int:
+    from ground.analysis.metrics import format_table
+    from ground.analysis.paper import paper_results
+
+    with open_catalog(args) as catalog:
+        run = _show(catalog, args.run)
+    report = _report(run)
+    emit(args, finite(report), format_table([report], paper_results()) + f"\nrun {run.id}")
+    return 0
+
+
+def export_run(args: argparse.Namespace) -> int:
+    from ground.analysis.telemetry import TelemetryError, export_csv
+
+    with open_catalog(args) as catalog:
+        run = _show(catalog, args.run)
+        try:
+            out = export_csv(_tlog(run), args.csv, _experiment(run), sysid=run.vehicle_sysid)
+        except TelemetryError as exc:
+            raise GcsError(f"run {run.id}: cannot export: {exc}") from exc
+        catalog.attach(run.id, "export", out)
+    emit(args, {"run_id": run.id, "csv": str(out)}, f"wrote {out}")
+    return 0
+
+
+def plot_run(args: argparse.Namespace) -> int:
+    from ground.analysis.telemetry import TelemetryError, load_run, plot_runs
+
+    with open_catalog(args) as catalog:
+        run = _show(catalog, args.run)
+        tlog = _tlog(run)
+        out = Path(args.out) if args.out else tlog.with_suffix(".png")
+        try:
+            plot_runs({run.controller or run.id: load_run(tlog, _experiment(run),
+                                                         sysid=run.vehicle_sysid)},
+                      out, title=f"run {run.id}: experiment {run.experiment}")
+        except TelemetryError as exc:
+            raise GcsError(f"run {run.id}: cannot plot: {exc}") from exc
+        catalog.attach(run.id, "plot", out)
+    emit(args, {"run_id": run.id, "plot": str(out)}, f"wrote {out}")
+    return 0
+
+
+def compare_runs(args: argparse.Namespace) -> int:
+    from ground.analysis.telemetry import compare, compare_table
+
+    with open_catalog(args) as catalog:
+        reports = [_report(_show(catalog, r)) for r in args.runs]
+    emit(args, finite({"runs": args.runs, "rows": compare(reports)}), compare_table(reports))
+    return 0
+
+
+def add_logs_actions(actions: Any, subcommand: Any) -> None:
+    """Register the ``logs`` actions; ``subcommand(actions, name, help, description)`` makes
+    one parser with the common options."""
+    from ground.run_command import add_catalog_option
+
+    def make(name: str, help_text: str) -> argparse.ArgumentParser:
+        p: argparse.ArgumentParser = subcommand(actions, name, help_text,
+                                                help_text[0].upper() + help_text[1:] + ".")
+        add_catalog_option(p)
+        return p
+
+    p = make("list", "the runs in the catalog, newest first (incomplete ones too)")
+    p.add_argument("--limit", type=int, default=None, metavar="N", help="at most N runs")
+    p.set_defaults(handler=list_runs)
+    p = make("show", "one run: times, outcome, parameters, files (the tlog)")
+    p.add_argument("run", metavar="RUN", help="run id or a unique prefix of it")
+    p.set_defaults(handler=show_run)
+    p = make("report", "a run's indicators beside the paper's values")
+    p.add_argument("run", metavar="RUN")
+    p.set_defaults(handler=report_run)
+    p = make("export", "a run's trace (t, x, x_ref, errors, torque) as CSV")
+    p.add_argument("run", metavar="RUN")
+    p.add_argument("--csv", required=True, metavar="FILE")
+    p.set_defaults(handler=export_run)
+    p = make("plot", "a run's error, pendulum, speed and torque panels as PNG")
+    p.add_argument("run", metavar="RUN")
+    p.add_argument("--out", metavar="FILE.png", help="default: next to the run's tlog")
+    p.set_defaults(handler=plot_run)
+    p = make("compare", "F-AIHSMC against the baselines (the paper's Table 5) over runs")
+    p.add_argument("runs", nargs="+", metavar="RUN")
+    p.set_defaults(handler=compare_runs)

@@ -1,0 +1,446 @@
+"""``spherepilot-gcs run`` and ``demo``: one of the paper's experiments through MAVLink.
+
+``run`` (against whatever vehicle ``--master`` reaches): open ONE link for the whole run (the
+vehicle's GCS failsafe holds it when our heartbeat stops), start a catalog run, log a tlog of
+both directions (``Link.add_listener``), optionally set ``CTL_TYPE``, raise the telemetry rates,
+upload the speed profile (MAV_CMD_DO_CHANGE_SPEED + MAV_CMD_NAV_DELAY, see interfaces.md), arm
+(retrying while the estimator is not ready), AUTO, wait for the mission to end, HOLD, disarm,
+compute the indicators from the tlog and close the run (complete / failed / aborted).
+
+``demo``: the same against the simulator and the onboard service started here as PROCESSES
+(``python -m sim_bridge.cli serve`` and ``python -m onboard run``; never imported), all of which
+are stopped in a ``finally``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import select
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from ground import commands
+from ground.cli_common import PROG, emit, finite, link_options
+from ground.errors import GcsError, InputError, NoReplyError, RefusedError
+from ground.link import Link, LinkOptions
+from ground.mavtypes import Message
+from ground.mission_client import MissionClient, MissionItem
+from ground.params_client import ParamClient
+from ground.runlog import RunCatalog, RunLogError, TlogWriter, default_catalog_path
+from ground.statustext import SEVERITY_WARNING
+
+CONTROLLERS = {"fai-hsmc": 0, "ahsmc": 1, "hsmc": 2, "pid": 3}
+CONTROLLER_NAMES = {v: k for k, v in CONTROLLERS.items()}
+AUTO_MODE = 10
+CATALOG_ENV = "SPHEREPILOT_CATALOG"
+STREAM_RATE_HZ = 50.0
+FAST_STREAMS = {"NAMED_VALUE_FLOAT": 251, "LOCAL_POSITION_NED": 32, "ATTITUDE": 30}
+ARM_READY_TIMEOUT_S = 40.0
+ARM_RETRY_S = 0.5
+END_MARGIN_S = 3.0  # vehicle seconds past the profile before we stop it ourselves
+TAIL_S = 0.5  # keep logging this long after the disarm (last heartbeats, texts)
+DEMO_START_TIMEOUT_S = 30.0
+STOP_WAIT_S = 10.0
+
+
+class StageError(GcsError):
+    """A step of the run failed (the message says which)."""
+
+
+def catalog_path(args: argparse.Namespace) -> Path:
+    """``--catalog``, else ``$SPHEREPILOT_CATALOG``, else the runlog default."""
+    given = getattr(args, "catalog", None) or os.environ.get(CATALOG_ENV)
+    return Path(given).expanduser() if given else default_catalog_path()
+
+
+def open_catalog(args: argparse.Namespace) -> RunCatalog:
+    try:
+        return RunCatalog(catalog_path(args))
+    except RunLogError as exc:
+        raise InputError(str(exc)) from exc
+
+
+def add_catalog_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--catalog", metavar="FILE", default=None,
+                        help=f"run catalog (default ${CATALOG_ENV}, else "
+                             "$XDG_DATA_HOME/spherepilot/runs.sqlite)")
+
+
+def say(text: str) -> None:
+    """Progress on stderr (always: a run takes a while)."""
+    print(f"{PROG}: {text}", file=sys.stderr, flush=True)
+
+
+def mission_items(speed_m_s: float, duration_s: float) -> list[MissionItem]:
+    """One timed segment (interfaces.md / the onboard mission codec's encoding)."""
+    return [
+        MissionItem(mavlink2.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=speed_m_s, param3=-1.0),
+        MissionItem(mavlink2.MAV_CMD_NAV_DELAY, param1=duration_s, param2=-1.0, param3=-1.0,
+                    param4=-1.0),
+    ]
+
+
+def _is_armed(hb: Message | None) -> bool:
+    return hb is not None and bool(int(hb.base_mode) & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def _arm_when_ready(link: Link) -> int:
+    """Arm, retrying while the vehicle says its estimator is not ready; returns attempts."""
+    deadline = time.monotonic() + ARM_READY_TIMEOUT_S
+    tries = 0
+    while True:
+        tries += 1
+        reply = link.command_long(commands.CMD_ARM, (1.0, 0.0))
+        if reply.accepted:
+            return tries
+        reason = reply.reason
+        if "not ready" not in reason.lower() or time.monotonic() >= deadline:
+            raise RefusedError(f"arm refused after {tries} tries: {reason}")
+        if tries == 1:
+            say(f"waiting for the vehicle to be ready to arm ({reason})")
+        link.pump(ARM_RETRY_S)
+
+
+def _set_rates(link: Link) -> dict[str, float]:
+    interval_us = 1e6 / STREAM_RATE_HZ
+    rates: dict[str, float] = {}
+    for name, msg_id in FAST_STREAMS.items():
+        reply = link.command_long(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                  (float(msg_id), interval_us))
+        if reply.accepted:
+            rates[name] = STREAM_RATE_HZ
+        else:
+            say(f"warning: {name} rate not raised ({reply.reason}); indicators use the default")
+    return rates
+
+
+def _wait_mission(link: Link, duration_s: float) -> str:
+    """Until the vehicle leaves AUTO (or disarms) or ``duration_s`` + margin of vehicle time
+    passed since AUTO began; progress on stderr. Returns why it stopped waiting."""
+    start_boot_s: float | None = None
+    wall_deadline = time.monotonic() + 3.0 * duration_s + 30.0  # a frozen vehicle clock
+    next_note = 0.0
+    x_m = 0.0
+    seen_auto = False
+    while True:
+        if time.monotonic() > wall_deadline:
+            raise NoReplyError(f"the mission did not end within {3 * duration_s + 30:g} s")
+        msg = link.recv(0.5)
+        if msg is None or not link.from_vehicle(msg):
+            continue
+        mtype = msg.get_type()
+        if mtype == "HEARTBEAT":
+            auto = int(msg.custom_mode) == AUTO_MODE and _is_armed(msg)
+            if auto:
+                seen_auto = True
+            elif seen_auto:
+                return "vehicle left AUTO" if _is_armed(msg) else "vehicle disarmed"
+        elif mtype == "LOCAL_POSITION_NED" and seen_auto:
+            now_s = float(msg.time_boot_ms) / 1000.0
+            x_m = float(msg.x)
+            if start_boot_s is None:
+                start_boot_s = now_s
+            elapsed = now_s - start_boot_s
+            if elapsed >= next_note:
+                say(f"t = {elapsed:5.1f} s  x = {x_m:6.2f} m  vx = {float(msg.vx):4.2f} m/s")
+                next_note = elapsed + 2.0
+            if elapsed > duration_s + END_MARGIN_S:
+                return "profile time elapsed"
+
+
+def _safe_stop(link: Link) -> None:
+    """HOLD and disarm, ignoring failures (used on errors and Ctrl-C)."""
+    with contextlib.suppress(Exception):
+        commands.set_mode(link, commands.ModeRequest(name="HOLD"))
+    with contextlib.suppress(Exception):
+        commands.disarm(link)
+
+
+def _controller_on_vehicle(params: ParamClient) -> str:
+    try:
+        return CONTROLLER_NAMES.get(int(params.get("CTL_TYPE").value), "")
+    except (GcsError, ValueError):
+        return ""
+
+
+def execute_run(link: Link, catalog: RunCatalog, experiment: int, controller: str | None, *,
+                extra_parameters: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The whole run on an open link; returns the indicator report (+ run_id, tlog)."""
+    from ground.analysis.metrics import EXPERIMENTS
+    from ground.analysis.telemetry import TelemetryError, telemetry_indicators
+
+    exp = EXPERIMENTS[experiment]
+    params = ParamClient(link)
+    if controller is not None:
+        params.set("CTL_TYPE", float(CONTROLLERS[controller]))
+        name = controller
+    else:
+        name = _controller_on_vehicle(params)
+    v = link.vehicle
+    parameters: dict[str, Any] = {
+        "experiment": experiment, "controller": name, "ctl_type": CONTROLLERS.get(name),
+        "speed_mps": exp.speed_mps, "duration_s": exp.duration_s,
+        "master": link.options.master, "stream_rate_hz": STREAM_RATE_HZ,
+        "mission": [{"speed_mps": exp.speed_mps, "duration_s": exp.duration_s}],
+        **(extra_parameters or {}),
+    }
+    run = catalog.start_run(controller=name, experiment=experiment, vehicle_sysid=v.sysid,
+                            vehicle=f"{v.type_name} / {v.autopilot_name}",
+                            parameters=parameters)
+    assert run.tlog is not None
+    say(f"run {run.id}: experiment {experiment} ({exp.speed_mps:g} m/s for "
+        f"{exp.duration_s:g} s), controller {name or '?'}; tlog {run.tlog}")
+    writer = TlogWriter(run.tlog)
+
+    def log(msg: Message, sent: bool) -> None:
+        with contextlib.suppress(ValueError):  # a closed writer or an odd frame: skip it
+            writer.write_message(msg, sent=sent)
+
+    unsubscribe = link.add_listener(log)
+    text_mark = link.texts.last_seq
+    outcome = "failed"
+    report: dict[str, Any] | None = None
+    try:
+        rates = _set_rates(link)
+        MissionClient(link).upload(mission_items(exp.speed_mps, exp.duration_s))
+        say("mission uploaded; arming")
+        _arm_when_ready(link)
+        commands.set_mode(link, commands.ModeRequest(name="AUTO"))
+        say("armed, AUTO: running")
+        why = _wait_mission(link, exp.duration_s)
+        say(f"mission over ({why}): HOLD, disarm")
+        commands.set_mode(link, commands.ModeRequest(name="HOLD"))
+        if _is_armed(link.last_heartbeat()):
+            commands.disarm(link)
+        link.pump(TAIL_S)
+        unsubscribe()
+        writer.close()
+        try:
+            report = telemetry_indicators(
+                run.tlog, exp, controller=name, sysid=v.sysid,
+                extra={"run_id": run.id, "tlog": str(run.tlog), "stream_rates_hz": rates})
+        except TelemetryError as exc:
+            raise StageError(f"indicators from {run.tlog}: {exc}") from exc
+        texts = [t.text for t in link.texts.since(text_mark, sysid=v.sysid,
+                                                  max_severity=SEVERITY_WARNING)]
+        report["vehicle_warnings"] = texts
+        complete = bool(report.get("telemetry", {}).get("complete", True))
+        if not complete:
+            left = report.get("telemetry", {}).get("left_auto_s")
+            cause = next((t for t in reversed(texts) if "failsafe" in t.lower()),
+                         texts[-1] if texts else "no reason given")
+            report["ended_early"] = (f"the vehicle ended the experiment at t = "
+                                     f"{left if left is None else round(left, 2)} s: {cause}")
+        outcome = "complete" if complete else "failed"
+    except KeyboardInterrupt:
+        outcome = "aborted"
+        say("interrupted: HOLD, disarm")
+        _safe_stop(link)
+        raise
+    except BaseException:
+        _safe_stop(link)
+        raise
+    finally:
+        unsubscribe()
+        writer.close()
+        catalog.finish(run.id, outcome, None if report is None else {
+            **report, "run_id": run.id, "tlog": str(run.tlog)})
+        say(f"run {run.id} {outcome}")
+    report = dict(report or {})
+    report["run_id"], report["tlog"] = run.id, str(run.tlog)
+    return report
+
+
+def print_report(args: argparse.Namespace, report: dict[str, Any]) -> None:
+    from ground.analysis.metrics import format_table
+    from ground.analysis.paper import paper_results
+
+    human = (format_table([report], paper_results())
+             + f"\nrun {report.get('run_id')}  tlog {report.get('tlog')}")
+    if report.get("plot"):
+        human += f"\nplot {report['plot']}"
+    emit(args, finite(report), human)
+
+
+def _check_controller(args: argparse.Namespace) -> None:
+    if args.controller is not None and args.controller not in CONTROLLERS:
+        raise InputError(f"unknown controller {args.controller!r}: "
+                         f"choose {', '.join(CONTROLLERS)}")
+
+
+def run_handler(args: argparse.Namespace) -> int:
+    """``spherepilot-gcs run``."""
+    _check_controller(args)
+    with open_catalog(args) as catalog:
+        link = Link.connect(link_options(args))
+        try:
+            report = execute_run(link, catalog, args.exp, args.controller)
+        finally:
+            link.close()
+    print_report(args, report)
+    return _exit_status(report)
+
+
+def _exit_status(report: dict[str, Any]) -> int:
+    """0, or 1 (after the report) when the vehicle cut the experiment short."""
+    if report.get("ended_early"):
+        say(f"run {report.get('run_id')} failed: {report['ended_early']}")
+        return 1
+    return 0
+
+
+# --- demo --------------------------------------------------------------------------------------
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
+    except OSError:
+        return True
+
+
+def _stop_process(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(STOP_WAIT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    if proc.stdout is not None:
+        proc.stdout.close()
+
+
+def _stop_pid(pid: int) -> None:
+    """A process the simulator started for us (its bus hub), if it outlived the simulator."""
+    if not _alive(pid):
+        return
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(pid, signal.SIGTERM)
+    deadline = time.monotonic() + STOP_WAIT_S
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if _alive(pid):
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _tail(path: Path, n: int = 600) -> str:
+    try:
+        return " | ".join(path.read_text(errors="replace")[-n:].splitlines())
+    except OSError:
+        return ""
+
+
+@contextlib.contextmanager
+def demo_stack(workdir: Path, realtime: bool) -> Iterator[str]:
+    """Start the simulator and the onboard service; yield the GCS URL; stop everything."""
+    procs: list[subprocess.Popen[bytes]] = []
+    hub_pids: list[int] = []
+    endpoints = workdir / "endpoints.json"
+    try:
+        serve_err = workdir / "serve.stderr"
+        with open(serve_err, "wb") as err:
+            serve = subprocess.Popen(
+                [sys.executable, "-m", "sim_bridge.cli", "serve",
+                 "--realtime" if realtime else "--lockstep", "--course", "paper",
+                 "--endpoints", str(endpoints)],
+                stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL)
+        procs.append(serve)
+        assert serve.stdout is not None
+        ready, _, _ = select.select([serve.stdout], [], [], DEMO_START_TIMEOUT_S)
+        line = serve.stdout.readline() if ready else b""
+        if not line:
+            raise StageError(f"the simulator did not start: {_tail(serve_err)}")
+        info = json.loads(line)
+        if isinstance(info, dict) and isinstance(info.get("hub_pid"), int):
+            hub_pids.append(int(info["hub_pid"]))
+        say(f"simulator running (pid {serve.pid})")
+        port = free_udp_port()
+        onboard_err = workdir / "onboard.stderr"
+        with open(onboard_err, "wb") as err:
+            onboard = subprocess.Popen(
+                [sys.executable, "-m", "onboard", "run", "--sim-endpoints", str(endpoints),
+                 "--mavlink", f"udpout:127.0.0.1:{port}", "--params", str(workdir / "p.parm"),
+                 "--log-dir", str(workdir / "logs")],
+                stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL)
+        procs.append(onboard)
+        say(f"onboard service running (pid {onboard.pid}), MAVLink on udp port {port}")
+        try:
+            yield f"udpin:127.0.0.1:{port}"
+        except GcsError as exc:
+            if onboard.poll() is not None:
+                raise StageError(f"{exc.message} (the onboard service exited "
+                                 f"{onboard.returncode}: {_tail(onboard_err)})") from exc
+            raise
+    finally:
+        for proc in reversed(procs):
+            _stop_process(proc)
+        for pid in hub_pids:
+            _stop_pid(pid)
+        say("demo processes stopped")
+
+
+def demo_handler(args: argparse.Namespace) -> int:
+    """``spherepilot-gcs demo``."""
+    from ground.analysis.telemetry import TelemetryError, load_run, plot_runs
+
+    _check_controller(args)
+    began = time.monotonic()
+    workdir = Path(tempfile.mkdtemp(prefix="spherepilot-demo-"))
+    keep = False
+    try:
+        with open_catalog(args) as catalog:
+            with demo_stack(workdir, args.realtime) as master:
+                base = link_options(args)
+                options = LinkOptions(master=master, sysid=base.sysid,
+                                      signing_key=base.signing_key,
+                                      timeout_s=max(base.timeout_s, DEMO_START_TIMEOUT_S))
+                link = Link.connect(options)
+                try:
+                    report = execute_run(link, catalog, args.exp, args.controller,
+                                         extra_parameters={"demo": True,
+                                                           "sim": "realtime" if args.realtime
+                                                           else "lockstep"})
+                finally:
+                    link.close()
+            tlog = Path(report["tlog"])
+            try:
+                plot = plot_runs({report.get("controller") or "run": load_run(tlog, args.exp)},
+                                 tlog.with_suffix(".png"),
+                                 title=f"demo: experiment {args.exp}, {report.get('controller')}")
+                catalog.attach(report["run_id"], "plot", plot)
+                report["plot"] = str(plot)
+            except (TelemetryError, OSError, ValueError) as exc:
+                say(f"warning: no plot: {exc}")
+    except BaseException:
+        keep = True  # the process logs explain what went wrong
+        say(f"demo process logs kept in {workdir}")
+        raise
+    finally:
+        if not keep:
+            shutil.rmtree(workdir, ignore_errors=True)
+    report["demo_wall_s"] = round(time.monotonic() - began, 2)
+    print_report(args, report)
+    return _exit_status(report)
