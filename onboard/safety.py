@@ -65,6 +65,7 @@ class VehicleHealth:
     drive_errors: tuple[int, ...]
     estimator_ready: bool
     estimator_diverged: bool
+    estimator_inconsistent: bool
     rtk_fix_quality: int
     loop_healthy: bool
 
@@ -96,6 +97,8 @@ def prearm_failures(health: VehicleHealth, config: SafetyConfig) -> list[str]:
             failures.append(f"PreArm: drive {node} reports error 0x{errors:08x}")
     if health.estimator_diverged:
         failures.append("PreArm: estimator diverged")
+    elif health.estimator_inconsistent:
+        failures.append("PreArm: sensors disagree with the model (check mounting signs)")
     elif not health.estimator_ready:
         failures.append("PreArm: estimator not ready")
     if health.rtk_fix_quality < config.rtk_fix_min:

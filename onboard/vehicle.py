@@ -109,6 +109,7 @@ class Vehicle:
         self.loop_healthy = True
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan}
         self._disarm_request: str | None = None
+        self._warned_inconsistent = False
         self.log_row: Callable[[float, float, Reference, dict[str, float]], None] | None = None
 
     # --- parameters -------------------------------------------------------------------------
@@ -208,6 +209,7 @@ class Vehicle:
             drive_errors=tuple(s.axis_error or 0 for s in snaps),
             estimator_ready=est.ready,
             estimator_diverged=est.diverged,
+            estimator_inconsistent=est.inconsistent,
             rtk_fix_quality=quality,
             loop_healthy=self.loop_healthy,
         )
@@ -216,6 +218,9 @@ class Vehicle:
         silence = None
         if self._gcs_heard_at is not None:
             silence = self._wall_fn() - self._gcs_heard_at
+        if health.estimator_inconsistent and not self._warned_inconsistent:
+            self._statustext(4, "EKF: sensors disagree with the model (flight, soft ground?)")
+        self._warned_inconsistent = health.estimator_inconsistent
         event = self.failsafes.evaluate(health, speed, lean, silence, self.mode is self.hold)
         if event is None:
             return

@@ -69,7 +69,11 @@ class EstimatorHealth:
     dead_reckoning: bool
     """Initialised without a recently accepted RTK fix (encoders + IMU only)."""
     diverged: bool
-    """State/covariance non-finite or too large, or IMU/encoder NIS persistently huge."""
+    """State/covariance non-finite or too large: the filter itself has failed."""
+    inconsistent: bool
+    """IMU or encoder NIS persistently huge (5 s window): a sensor disagrees with the model
+    (a stuck IMU, a wrong mounting sign, or the rolling model broken by flight and soft
+    ground). Refuses arming; while armed it is a warning, not a disarm."""
     last_encoder_s: float | None
     last_imu_s: float | None
     last_rtk_s: float | None

@@ -269,12 +269,14 @@ class PlanarEstimator:
             not finite
             or var[IXD] > p.diverged_sigma_xd_m_s**2
             or var[IPHI] > p.diverged_sigma_phi_rad**2
-            or self._mon["imu"].recent_per_dof() > p.diverged_nis_per_dof
+        )
+        inconsistent = init and (
+            self._mon["imu"].recent_per_dof() > p.diverged_nis_per_dof
             or self._mon["encoder"].recent_per_dof() > p.diverged_nis_per_dof
         )
         rtk_ok = init and rtk is not None and t - rtk <= p.rtk_timeout_s
         ready = (
-            init and self._calibrated and not diverged
+            init and self._calibrated and not diverged and not inconsistent
             and var[IX] < p.ready_sigma_x_m**2 and var[IXD] < p.ready_sigma_xd_m_s**2
             and var[IPHI] < p.ready_sigma_phi_rad**2 and var[ID] < p.ready_sigma_d_m_s2**2
         )  # fmt: skip
@@ -287,6 +289,7 @@ class PlanarEstimator:
             encoder_ok=init and enc is not None and t - enc <= p.encoder_timeout_s,
             dead_reckoning=init and not rtk_ok,
             diverged=diverged,
+            inconsistent=inconsistent,
             last_encoder_s=enc,
             last_imu_s=imu,
             last_rtk_s=rtk,

@@ -127,20 +127,20 @@ def test_outliers_are_gated_and_counted() -> None:
     assert est.health().rtk_rejecting_s == pytest.approx(0.0)
 
 
-def test_persistent_imu_disagreement_flags_divergence(sim: Any) -> None:
+def test_persistent_imu_disagreement_flags_an_inconsistency(sim: Any) -> None:
     def stuck(t_s: float, pitch: float) -> float:
         return pitch + math.radians(20.0) if t_s >= 3.0 else pitch
 
     run = sim.replay(imu_pitch=stuck, t_end_s=4.0)
     health = run.estimator.health()
-    assert health.diverged and not health.ready
+    assert health.inconsistent and not health.diverged and not health.ready
     assert run.estimator.stats()["imu"].rejected > 300
     assert run.ready[sim.truth.index(2.9)]
 
 
-def test_a_wrong_encoder_sign_flags_divergence(sim: Any) -> None:
+def test_a_wrong_encoder_sign_flags_an_inconsistency(sim: Any) -> None:
     run = sim.replay(params=replace(sim.params, encoder_sign=1.0), t_end_s=2.0)
-    assert run.estimator.health().diverged
+    assert run.estimator.health().inconsistent
     assert run.estimator.stats()["encoder"].rejected > 100
 
 

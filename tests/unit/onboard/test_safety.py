@@ -16,7 +16,7 @@ from onboard.safety import (
 )
 
 CONFIG = SafetyConfig()
-GOOD = VehicleHealth((True, True), (True, True), (0, 0), True, False, 4, True)
+GOOD = VehicleHealth((True, True), (True, True), (0, 0), True, False, False, 4, True)
 
 
 def health(**changes: object) -> VehicleHealth:
@@ -27,6 +27,13 @@ def health(**changes: object) -> VehicleHealth:
 
 def test_given_a_healthy_vehicle_then_no_prearm_failure() -> None:
     assert prearm_failures(GOOD, CONFIG) == []
+
+
+def test_given_an_inconsistent_estimator_then_arming_is_refused_but_no_failsafe() -> None:
+    failures = prearm_failures(health(estimator_inconsistent=True), CONFIG)
+    assert failures == ["PreArm: sensors disagree with the model (check mounting signs)"]
+    assert Failsafes(CONFIG).evaluate(health(estimator_inconsistent=True), 3.0, 0.0, 0.1,
+                                      False) is None
 
 
 def test_given_problems_then_each_has_a_prearm_text() -> None:
