@@ -21,7 +21,7 @@ from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
 from onboard.errors import CommandError, SpherePilotError
-from onboard.estimation import PlanarEstimator
+from onboard.estimation import EstimatorHealth, PlanarEstimator
 from onboard.mavlink.vehicle_api import CommandOutcome, SensorHealth, Telemetry
 from onboard.model import NominalModel
 from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
@@ -152,7 +152,7 @@ class Vehicle:
             if self.mode.finished:
                 self._switch(self.hold, t_s)
             planar = estimate.planar
-            if estimate.health.ready:
+            if _usable(estimate.health):
                 if not self._mode_started:
                     self.mode.enter(t_s, planar)
                     self._mode_started = True
@@ -236,7 +236,7 @@ class Vehicle:
         self.mode.exit()
         self.mode = mode
         estimate = self.estimator.estimate()
-        self._mode_started = estimate.health.ready
+        self._mode_started = _usable(estimate.health)
         if self._mode_started:
             mode.enter(t_s, estimate.planar)
 
@@ -391,6 +391,12 @@ class Vehicle:
         """Disarm and leave the drives IDLE (the service calls it on the way out)."""
         with self._lock, contextlib.suppress(CommandError):
             self._disarm()
+
+
+def _usable(health: EstimatorHealth) -> bool:
+    """An estimate the modes and the controller may use: ``ready`` gates ARMING; once armed a
+    passing inconsistency (flight over a ramp) must not freeze the reference."""
+    return health.initialised and health.encoder_calibrated and not health.diverged
 
 
 def _finite_or(value: float, default: float) -> float:
