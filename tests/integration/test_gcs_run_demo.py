@@ -31,10 +31,11 @@ T_R_TOL_S = 1.0
 EX_MAX_TOL_M = 0.3
 
 VEHICLE_GAP = (
-    "vehicle side, not the ground station: in the full stack the onboard estimator trips "
-    "'Failsafe: estimator diverged: disarming' at the paper course's features (t ~ 15.9 s, "
-    "x ~ 50 m) and stage-1 e_x settles slower than on the desk (still ~0.25 m at t = 10 s), "
-    "so the run is cut short and not converged")
+    "vehicle side, not the ground station: the default F-AIHSMC fed by the onboard estimator "
+    "does not settle into the 5 cm band (its position is slaved to the pendulum angle, "
+    "e_x = -5.7 e_phi at equilibrium, and the estimated angle wanders by tenths of a degree); "
+    "the same happens on the desk with --sensors noisy. HSMC agrees with the desk exactly, "
+    "see test_hsmc_demo_agrees_with_the_desk")
 
 
 def _env(tmp: Path) -> dict[str, str]:
@@ -138,5 +139,25 @@ def test_demo_converges_and_agrees_with_the_desk_experiment(demo: Demo) -> None:
     assert tel["converged"] is True, tel.get("ended_early")
     assert demo.proc.returncode == 0
     assert tel["stage1"]["t_r_s"] is not None and desk["stage1"]["t_r_s"] is not None
+    assert abs(tel["stage1"]["t_r_s"] - desk["stage1"]["t_r_s"]) <= T_R_TOL_S
+    assert abs(tel["stage1"]["ex_max_m"] - desk["stage1"]["ex_max_m"]) <= EX_MAX_TOL_M
+
+
+def test_hsmc_demo_agrees_with_the_desk(tmp_path: Path) -> None:
+    """The whole stack (estimated state, telemetry at ~25-50 Hz of vehicle time) against the
+    desk (true state at 500 Hz), same controller and course: t_r within T_R_TOL_S, e_x max
+    within EX_MAX_TOL_M."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "ground.cli", "demo", "--exp", "1", "--controller", "hsmc",
+         "--json", "--catalog", str(tmp_path / "runs.sqlite")],
+        capture_output=True, text=True, timeout=DEMO_LIMIT_S + 30, env=_env(tmp_path),
+        stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    tel = json.loads(proc.stdout)
+    desk_proc = subprocess.run(
+        [sys.executable, "-m", "sim_bridge.cli", "experiment", "--exp", "1", "--controller",
+         "hsmc", "--json"], capture_output=True, text=True, timeout=120)
+    desk = json.loads(desk_proc.stdout)
+    assert tel["converged"] is True and desk["converged"] is True
     assert abs(tel["stage1"]["t_r_s"] - desk["stage1"]["t_r_s"]) <= T_R_TOL_S
     assert abs(tel["stage1"]["ex_max_m"] - desk["stage1"]["ex_max_m"]) <= EX_MAX_TOL_M
