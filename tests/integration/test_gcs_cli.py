@@ -180,3 +180,41 @@ def test_given_no_vehicle_then_status_fails_in_one_line_within_the_timeout(
     assert (result.returncode, result.stdout) == (1, "")
     assert "no vehicle heartbeat" in one_line(result.stderr)
     assert elapsed < 4.0
+
+
+def test_given_a_ground_station_killed_mid_run_then_catalog_and_tlog_stay_readable(
+    stack: Callable[..., Stack], tmp_path: Path
+) -> None:
+    s = stack()
+    catalog = str(tmp_path / "runs.sqlite")
+    env = dict(s.env, XDG_DATA_HOME=str(tmp_path / "xdg"))
+    gcs = subprocess.Popen(
+        [sys.executable, "-m", "ground.cli", "--master", f"udpin:127.0.0.1:{s.port}", "run",
+         "--exp", "1", "--catalog", catalog],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL, env=env)
+    try:
+        tlog = None
+        deadline = time.monotonic() + 90.0
+        while time.monotonic() < deadline and tlog is None:  # wait until the run is under way
+            time.sleep(1.0)
+            listed = s.gcs("logs", "list", "--json", "--catalog", catalog)
+            runs = json.loads(listed.stdout) if listed.returncode == 0 else []
+            if runs:
+                shown = json.loads(s.ok("logs", "show", runs[0]["id"], "--json",
+                                        "--catalog", catalog).stdout)
+                path = Path(shown["tlog"]) if shown.get("tlog") else None
+                if path is not None and path.exists() and path.stat().st_size > 100_000:
+                    tlog = path
+        assert tlog is not None, "the run never got under way"
+        gcs.kill()  # SIGKILL: no cleanup at all
+        gcs.wait(10)
+    finally:
+        if gcs.poll() is None:
+            gcs.kill()
+            gcs.wait(10)
+    runs = json.loads(s.ok("logs", "list", "--json", "--catalog", catalog).stdout)
+    assert runs[0]["outcome"] == "incomplete"
+    dumped = subprocess.run(
+        [sys.executable, str(Path(sys.executable).with_name("mavlogdump.py")), "--types",
+         "HEARTBEAT", str(tlog)], capture_output=True, text=True, timeout=60, check=False)
+    assert dumped.returncode == 0 and "HEARTBEAT {" in dumped.stdout
