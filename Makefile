@@ -16,8 +16,10 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 venv: $(STAMP)
 
+# The main job: the simulator and the onboard service as processes, experiment 1 with F-AIHSMC
+# flown over MAVLink by the ground station (lockstep), the indicator table with the paper's values.
 demo: $(STAMP)
-	$(BIN)/spherepilot-sim experiment --exp 1 --controller fai-hsmc
+	$(BIN)/spherepilot-gcs demo --exp 1 --controller fai-hsmc
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
