@@ -15,7 +15,8 @@ wait for the lock instead of failing.
 from __future__ import annotations
 
 import sqlite3
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ground.runlog.errors import CatalogVersionError
@@ -97,11 +98,30 @@ def connect(path: Path, migrations: Sequence[Migration] = MIGRATIONS) -> sqlite3
                            check_same_thread=False)
     try:
         conn.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
-        conn.execute("PRAGMA journal_mode = WAL")
+        _retry_locked(lambda: conn.execute("PRAGMA journal_mode = WAL"))
         conn.execute("PRAGMA synchronous = FULL")
         conn.execute("PRAGMA foreign_keys = ON")
-        migrate(conn, migrations)
+        _retry_locked(lambda: migrate(conn, migrations))
     except BaseException:
         conn.close()
         raise
     return conn
+
+
+def _retry_locked(action: Callable[[], object]) -> None:
+    """Run ``action``, retrying while the database is locked, up to ``BUSY_TIMEOUT_S``.
+
+    Two stations opening a NEW catalog at once race to switch it to WAL and to migrate it;
+    SQLite reports SQLITE_BUSY at once (without its busy handler) where waiting could
+    deadlock, so the retry is ours."""
+    deadline = time.monotonic() + BUSY_TIMEOUT_S
+    delay = 0.005
+    while True:
+        try:
+            action()
+            return
+        except sqlite3.OperationalError as exc:
+            if "locked" not in str(exc) or time.monotonic() > deadline:
+                raise
+            time.sleep(delay)
+            delay = min(delay * 2.0, 0.2)

@@ -4,6 +4,7 @@ TIMESYNC, STATUSTEXT pacing, and the connection sequence MAVProxy and QGroundCon
 from __future__ import annotations
 
 import math
+import time
 from collections import Counter
 from dataclasses import replace
 
@@ -63,6 +64,7 @@ def test_no_global_position_without_origin_or_fix(link, vehicle) -> None:
     _endpoint, gcs = link
     vehicle.snapshot = replace(vehicle.snapshot, gps_fix_type=0)
     gcs.recv("ATTITUDE")
+    time.sleep(0.3)  # a GLOBAL_POSITION_INT built from the old snapshot may still be in flight
     gcs.drain()
     assert gcs.recv("GLOBAL_POSITION_INT", 0.5) is None
 
