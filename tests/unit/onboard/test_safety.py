@@ -100,6 +100,9 @@ def test_given_the_watchdog_thread_then_it_stops_cleanly() -> None:
     fired: list[float] = []
     watchdog = LoopWatchdog(0.05, fired.append).start()
     watchdog.kick(armed=True)
-    time.sleep(0.2)
+    deadline = time.monotonic() + 5.0  # generous: a loaded machine may delay the thread
+    while not fired and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.1)
     watchdog.stop()
     assert len(fired) == 1
