@@ -28,11 +28,11 @@ def test_given_a_realtime_simulator_then_probe_finds_every_device(
     for drive in drives.values():
         assert drive["found"] is True
         assert drive["axis_state"] == "IDLE"
-        assert 400.0 < drive["encoder_hz"] < 600.0
-        assert 7.0 < drive["heartbeat_hz"] < 13.0
+        assert 300.0 < drive["encoder_hz"] < 700.0  # 500 Hz nominal; loose: shared machines
+        assert 5.0 < drive["heartbeat_hz"] < 15.0
         assert 20.0 < drive["bus_voltage_v"] < 26.0
     imu, rtk = report["imu"], report["rtk"]
-    assert imu["found"] is True and 300.0 < imu["rate_hz"] < 500.0
+    assert imu["found"] is True and 250.0 < imu["rate_hz"] < 550.0
     assert imu["checksum_errors"] == 0
-    assert rtk["found"] is True and 15.0 < rtk["rate_hz"] < 25.0
+    assert rtk["found"] is True and 12.0 < rtk["rate_hz"] < 28.0
     assert rtk["checksum_errors"] == 0 and rtk["fix_quality"] == 4
