@@ -22,7 +22,17 @@ from onboard.control.params import make_controller_from_params
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
 from onboard.errors import CommandError, SpherePilotError
 from onboard.estimation import EstimatorHealth, PlanarEstimator
-from onboard.mavlink.vehicle_api import CommandOutcome, SensorHealth, Telemetry
+from onboard.mavlink.vehicle_api import (
+    ACCEPTED,
+    DENIED,
+    FAILED,
+    MAV_STATE_ACTIVE,
+    MAV_STATE_CRITICAL,
+    MAV_STATE_STANDBY,
+    CommandOutcome,
+    SensorHealth,
+    Telemetry,
+)
 from onboard.model import NominalModel
 from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
 from onboard.msgs import Reference
@@ -40,8 +50,6 @@ from onboard.sensor_inputs import SensorInputs
 
 log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
-ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
-MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 3, 4, 5
 GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)

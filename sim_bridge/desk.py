@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ground.analysis.metrics import EXPERIMENTS, Band, Trace, indicators
+from ground.analysis.metrics import EXPERIMENTS, Band, Trace, indicators, reach_time_s
 from onboard.control.base import Controller
 from onboard.model import NominalModel
 from onboard.msgs import Reference
@@ -113,7 +113,7 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
         torque_nm=torque,
     )
     features = {f.name: f.start_x_m for f in course.features}
-    reached = {name: _first_time_at(t, x, start_m) for name, start_m in features.items()}
+    reached = {name: reach_time_s(t, x, start_m) for name, start_m in features.items()}
     report = indicators(
         trace,
         exp,
@@ -133,12 +133,6 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
     if lost:
         report["converged"] = False
     return DeskRun(trace, xd, _columns(diag_rows), report, lost)
-
-
-def _first_time_at(t_s: np.ndarray, x_m: np.ndarray, position_m: float) -> float | None:
-    """First sample time at which ``x`` reaches ``position_m`` (None if never)."""
-    hits = np.flatnonzero(x_m >= position_m)
-    return float(t_s[hits[0]]) if hits.size else None
 
 
 def _columns(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:

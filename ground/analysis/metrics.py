@@ -186,7 +186,7 @@ def stage_indicators(trace: Trace, start_s: float, end_s: float, *,
     return _stage(trace.t_s, e_x, e_phi, _window(trace.t_s, start_s, end_s, include_end))
 
 
-def _reach_time_s(t: np.ndarray, x: np.ndarray, x_start_m: float) -> float | None:
+def reach_time_s(t: np.ndarray, x: np.ndarray, x_start_m: float) -> float | None:
     """First instant ``x`` reaches ``x_start_m`` (interpolated), ``None`` if never."""
     hits = np.flatnonzero(x >= x_start_m)  # False for NaN
     if hits.size == 0:
@@ -243,7 +243,7 @@ def indicators(trace: Trace, experiment: Experiment, *,
         t_r1 = None
     t_r2: dict[str, float | None] = {}
     for name, x_start_m in features.items():
-        reach = _reach_time_s(t, x, float(x_start_m))
+        reach = reach_time_s(t, x, float(x_start_m))
         t_r2[str(name)] = None if reach is None else convergence_time_s(
             t, e_x, reach, band, end_s=experiment.duration_s)
     lost = not (np.all(np.isfinite(e_x)) and np.all(np.isfinite(e_phi)))

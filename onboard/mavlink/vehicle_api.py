@@ -13,6 +13,10 @@ from typing import Protocol
 
 from onboard.modes import Mission
 
+# MAV_RESULT and MAV_STATE values, named here so the vehicle needs no pymavlink import
+ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 3, 4, 5
+
 
 @dataclass(frozen=True, slots=True)
 class CommandOutcome:

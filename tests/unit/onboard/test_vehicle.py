@@ -10,9 +10,10 @@ import pytest
 
 from onboard.config import VehicleConfig
 from onboard.estimation import EstimatorParams, PlanarEstimator
+from onboard.mavlink.vehicle_api import ACCEPTED, DENIED, FAILED
 from onboard.modes import Mission, SpeedSegment
 from onboard.service import all_params
-from onboard.vehicle import ACCEPTED, DENIED, FAILED, Devices, Vehicle
+from onboard.vehicle import Devices, Vehicle
 
 
 class FakeDrives:
