@@ -227,6 +227,16 @@ def _add_logs(sub: argparse._SubParsersAction[_Parser]) -> None:
     cli_logs.add_logs_actions(actions, _subcommand)
 
 
+def _seed_arg(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed is >= 0, got {value}")
+    return value
+
+
 def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
     p = _subcommand(sub, "demo", "simulator + onboard service here, then `run` through them",
                     "Start spherepilot-sim serve and the onboard service as processes on this "
@@ -238,6 +248,9 @@ def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
                        help="the simulator steps with the controller (default)")
     clock.add_argument("--realtime", dest="realtime", action="store_true",
                        help="the simulator runs on the wall clock")
+    p.add_argument("--seed", type=_seed_arg, default=0,
+                   help="the simulator's sensor-noise seed (default 0; the desk experiment's "
+                        "--sensors noisy --seed N replays the same sensors in-process)")
     p.set_defaults(handler=run_command.demo_handler)
 
 

@@ -354,7 +354,7 @@ def _tail(path: Path, n: int = 600) -> str:
 
 
 @contextlib.contextmanager
-def demo_stack(workdir: Path, realtime: bool) -> Iterator[str]:
+def demo_stack(workdir: Path, realtime: bool, seed: int = 0) -> Iterator[str]:
     """Start the simulator and the onboard service; yield the GCS URL; stop everything."""
     procs: list[subprocess.Popen[bytes]] = []
     hub_pids: list[int] = []
@@ -365,7 +365,7 @@ def demo_stack(workdir: Path, realtime: bool) -> Iterator[str]:
             serve = subprocess.Popen(
                 [sys.executable, "-m", "sim_bridge.cli", "serve",
                  "--realtime" if realtime else "--lockstep", "--course", "paper",
-                 "--endpoints", str(endpoints)],
+                 "--seed", str(seed), "--endpoints", str(endpoints)],
                 stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL)
         procs.append(serve)
         assert serve.stdout is not None
@@ -412,17 +412,17 @@ def demo_handler(args: argparse.Namespace) -> int:
     keep = False
     try:
         with open_catalog(args) as catalog:
-            with demo_stack(workdir, args.realtime) as master:
+            with demo_stack(workdir, args.realtime, args.seed) as master:
                 base = link_options(args)
                 options = LinkOptions(master=master, sysid=base.sysid,
                                       signing_key=base.signing_key,
                                       timeout_s=max(base.timeout_s, DEMO_START_TIMEOUT_S))
                 link = Link.connect(options)
                 try:
+                    sim = "realtime" if args.realtime else "lockstep"
                     report = execute_run(link, catalog, args.exp, args.controller,
-                                         extra_parameters={"demo": True,
-                                                           "sim": "realtime" if args.realtime
-                                                           else "lockstep"})
+                                         extra_parameters={"demo": True, "sim": sim,
+                                                           "sim_seed": args.seed})
                 finally:
                     link.close()
             tlog = Path(report["tlog"])

@@ -1,9 +1,11 @@
 """What the estimator hands out: the estimate, its health, per-sensor statistics, fusion results.
 
-State vector (SI; signs as in paper-notes section 1): ``s = [x, xd, phi, phid, d, b]`` with
+State vector (SI; signs as in paper-notes section 1): ``s = [x, xd, phi, phid, d, b, c]`` with
 ``x`` the forward position of the shell centre (m, local frame), ``phi`` the ABSOLUTE pendulum
-angle (rad), ``d`` a disturbance acceleration on the x-row (m/s^2) and ``b`` the drive encoder
-offset (rad), calibrated at start-up and tracked as a slow random walk (odometry slip).
+angle (rad), ``d`` a disturbance acceleration on the x-row (m/s^2), ``b`` the drive encoder
+offset (rad), calibrated at start-up and tracked as a slow random walk (odometry slip), and
+``c`` the IMU's pitch error (rad), a first-order Gauss-Markov process (an AHRS's slowly
+wandering attitude error).
 """
 
 from __future__ import annotations
@@ -13,8 +15,8 @@ from dataclasses import dataclass
 
 from onboard.msgs import PlanarState
 
-IX, IXD, IPHI, IPHID, ID, IB = range(6)
-STATE_DIM = 6
+IX, IXD, IPHI, IPHID, ID, IB, IC = range(7)
+STATE_DIM = 7
 
 
 class Fusion(enum.Enum):
@@ -103,6 +105,8 @@ class Estimate:
     encoder_offset_rad: float
     encoder_offset_sigma_rad: float
     health: EstimatorHealth
+    imu_pitch_bias_rad: float = 0.0
+    imu_pitch_bias_sigma_rad: float = 0.0
 
     @property
     def planar(self) -> PlanarState:

@@ -33,6 +33,7 @@ from filterpy.kalman import KalmanFilter
 from .delay import StateHistory
 from .estimate import (
     IB,
+    IC,
     ID,
     IPHI,
     IX,
@@ -245,10 +246,10 @@ class PlanarEstimator:
         t = math.nan if self._t is None else self._t
         if not self._initialised:
             nan, inf = math.nan, math.inf
-            return Estimate(t, nan, nan, nan, nan, nan, (inf,) * 5, nan, inf, health)
-        x, v, phi, w, d, b = self._xs
-        sx, sv, sp, sw, sd, sb = (math.sqrt(q) if q > 0.0 else 0.0 for q in variances)
-        return Estimate(t, x, v, phi, w, d, (sx, sv, sp, sw, sd), b, sb, health)
+            return Estimate(t, nan, nan, nan, nan, nan, (inf,) * 5, nan, inf, health, nan, inf)
+        x, v, phi, w, d, b, c = self._xs
+        sx, sv, sp, sw, sd, sb, sc = (math.sqrt(q) if q > 0.0 else 0.0 for q in variances)
+        return Estimate(t, x, v, phi, w, d, (sx, sv, sp, sw, sd), b, sb, health, c, sc)
 
     def health(self) -> EstimatorHealth:
         """Flags and counters now (see :class:`EstimatorHealth`)."""
@@ -379,11 +380,14 @@ class PlanarEstimator:
         sv = p.init_sigma_xd_m_s if speed is None else p.rtk_speed_sigma_m_s
         sw = p.init_sigma_phid_rad_s if rate is None else p.imu_rate_sigma_rad_s
         lag = max(0.0, t0 - t_r)
-        self._xs = [x_m + lag * v, v, pitch + (t0 - t_i) * w, w, 0.0, 0.0]
+        self._xs = [x_m + lag * v, v, pitch + (t0 - t_i) * w, w, 0.0, 0.0, 0.0]
         kf = self._kf
         kf.x = np.array(self._xs).reshape(STATE_DIM, 1)
-        kf.P = np.diag([sigma**2 + (lag * sv) ** 2, sv**2, p.imu_pitch_sigma_rad**2, sw**2,
-                        p.init_sigma_d_m_s2**2, 0.0])  # fmt: skip
+        sc2 = p.imu_pitch_bias_sigma_rad**2  # phi = pitch - c: the pitch error is phi's too
+        P = np.diag([sigma**2 + (lag * sv) ** 2, sv**2, p.imu_pitch_sigma_rad**2 + sc2, sw**2,
+                     p.init_sigma_d_m_s2**2, 0.0, sc2])  # fmt: skip
+        P[IPHI, IC] = P[IC, IPHI] = -sc2
+        kf.P = P
         self._xdot = self._process.derivative(self._xs, self._tau)
         self._t = t0
         self._initialised = True

@@ -1,9 +1,9 @@
 """Measurement models (all linear, ``z = H s + v``, ``v ~ N(0, R)``) and input validation.
 
-With ``s = [x, xd, phi, phid, d, b]``, mounting sign ``s_e`` and shell radius ``R``::
+With ``s = [x, xd, phi, phid, d, b, c]``, mounting sign ``s_e`` and shell radius ``R``::
 
     encoder  angle  z = s_e (x / R + phi) + b     rate  z = s_e (xd / R + phid)
-    IMU      pitch  z = phi                        rate  z = phid
+    IMU      pitch  z = phi + c                    rate  z = phid
     RTK      x      z = x                          speed z = xd  (signed, forward axis)
 """
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .estimate import IB, IPHI, IPHID, IX, IXD, STATE_DIM
+from .estimate import IB, IC, IPHI, IPHID, IX, IXD, STATE_DIM
 from .params import EstimatorParams
 
 Rows = tuple[tuple[tuple[int, float], ...], ...]
@@ -67,7 +67,7 @@ def measurement_models(p: EstimatorParams) -> dict[str, Measurement]:
     R per fix) and ``rtk_speed``."""
     s, r = p.encoder_sign, p.robot.radius_m
     enc: Rows = (((IX, s / r), (IPHI, s), (IB, 1.0)), ((IXD, s / r), (IPHID, s)))
-    imu: Rows = (((IPHI, 1.0),), ((IPHID, 1.0),))
+    imu: Rows = (((IPHI, 1.0), (IC, 1.0)), ((IPHID, 1.0),))
     ea, er = p.encoder_angle_sigma_rad**2, p.encoder_rate_sigma_rad_s**2
     ip, ir = p.imu_pitch_sigma_rad**2, p.imu_rate_sigma_rad_s**2
     return {

@@ -49,7 +49,14 @@ class EstimatorParams:
     encoder_rate_sigma_rad_s: float = 0.05
     """Encoder velocity-estimate noise."""
     imu_pitch_sigma_rad: float = math.radians(0.25)
-    """IMU pitch (``phi``) noise."""
+    """IMU pitch white noise (vibration, a noisier AHRS than the data sheet's); the slow error
+    is ``c``. Its value hardly matters on the desk (0.05-0.25 deg: t_r within 0.1 s)."""
+    imu_pitch_bias_sigma_rad: float = math.radians(0.25)
+    """Steady 1-sigma of the IMU's wandering pitch error ``c`` (MTi-300: 0.2-0.25 deg dynamic
+    roll/pitch accuracy)."""
+    imu_pitch_bias_tau_s: float = 60.0
+    """Correlation time of ``c`` (Gauss-Markov: ``c' = -c/tau + w``). Longer than the emulated
+    MTi's 20 s: averaging the torque balance longer beat 20 s on the desk (docs/estimation)."""
     imu_rate_sigma_rad_s: float = math.radians(0.2)
     """Gyro rate noise incl. unestimated bias (0.01 deg/s/sqrt(Hz) over 200 Hz + bias)."""
     rtk_speed_sigma_m_s: float = 0.03
@@ -126,7 +133,7 @@ class EstimatorParams:
     def __post_init__(self) -> None:
         positive = (
             "encoder_angle_sigma_rad", "encoder_rate_sigma_rad_s", "imu_pitch_sigma_rad",
-            "imu_rate_sigma_rad_s", "rtk_speed_sigma_m_s", "rtk_sigma_floor_m",
+            "imu_rate_sigma_rad_s", "imu_pitch_bias_tau_s", "rtk_speed_sigma_m_s", "rtk_sigma_floor_m",
             "rtk_good_sigma_m", "rtk_max_sigma_m", "fresh_window_s", "max_predict_gap_s",
             "max_predict_step_s", "nis_recent_samples",
             "nis_cap_factor", "diverged_nis_per_dof", "init_sigma_xd_m_s",
@@ -139,7 +146,7 @@ class EstimatorParams:
                 raise ValueError(f"{name} must be a finite positive number, got {value!r}")
         non_negative = (
             "q_accel_m2_s3", "q_ang_accel_rad2_s3", "q_torque_nm2_s", "q_disturbance_m2_s5",
-            "q_encoder_offset_rad2_s", "odometry_slip_fraction",
+            "q_encoder_offset_rad2_s", "odometry_slip_fraction", "imu_pitch_bias_sigma_rad",
         )  # fmt: skip
         for name in non_negative:
             value = getattr(self, name)
@@ -167,6 +174,8 @@ _PARAM_ROWS: tuple[tuple[str, str, float, float, str], ...] = (
     ("encoder_rate_sigma_rad_s", "EKF_ENC_RATE_N", 1e-4, 5.0, "rad/s"),
     ("imu_pitch_sigma_rad", "EKF_IMU_PIT_N", 1e-5, 0.2, "rad"),
     ("imu_rate_sigma_rad_s", "EKF_IMU_RATE_N", 1e-5, 1.0, "rad/s"),
+    ("imu_pitch_bias_sigma_rad", "EKF_IMU_BIAS_N", 0.0, 0.2, "rad"),
+    ("imu_pitch_bias_tau_s", "EKF_IMU_BIAS_T", 0.1, 3600.0, "s"),
     ("rtk_speed_sigma_m_s", "EKF_RTK_VEL_N", 1e-3, 5.0, "m/s"),
     ("rtk_sigma_floor_m", "EKF_RTK_POS_MIN", 1e-4, 1.0, "m"),
     ("encoder_gate_prob", "EKF_ENC_GATE", 0.9, 0.999999, ""),

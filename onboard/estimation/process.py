@@ -1,10 +1,11 @@
 """Process model: the nominal dynamics ``qdd = f(q, qd) + g(q) tau`` (+ ``d`` on the x-row).
 
-Continuous model with state ``s = [x, xd, phi, phid, d, b]`` and torque input ``tau``::
+Continuous model with state ``s = [x, xd, phi, phid, d, b, c]`` and torque input ``tau``::
 
     x'    = xd                          phi'  = phid
     xd'   = f1 + g1 tau + d + w_x       phid' = f2 + g2 tau + w_phi
     d'    = w_d                         b'    = w_b - (s_e/R) w_s,   x' += w_s (slip)
+    c'    = -c / tau_c + w_c            (IMU pitch error, Gauss-Markov)
 
 ``f, g`` from :meth:`onboard.model.NominalModel.dynamics` (friction and drag folded in).
 Discretised per step ``h``: the mean by constant acceleration over the step
@@ -13,7 +14,8 @@ Discretised per step ``h``: the mean by constant acceleration over the step
 ``f`` and ``g``, refreshed every ``jacobian_period`` steps; the torque enters every step) and
 
     Q = [[S h^3/3, S h^2/2], [S h^2/2, S h]]   over (x, phi | xd, phid),
-    S = diag(q_accel, q_ang_accel) + q_torque g g',   Q_dd = q_d h,   Q_bb = q_b h
+    S = diag(q_accel, q_ang_accel) + q_torque g g',   Q_dd = q_d h,   Q_bb = q_b h,
+    F_cc = exp(-h / tau_c),   Q_cc = sigma_c^2 (1 - F_cc^2)   (exact discretisation of ``c``)
 
 (the continuous-white-acceleration form), plus the slip channel
 ``gamma = [1, 0, 0, 0, 0, -s_e/R]`` with PSD ``(k |xd|)^2`` (m^2/s): rolling slip moves ``x``
@@ -25,10 +27,13 @@ numpy call overhead; only ``F`` and ``Q`` are numpy (for filterpy).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from onboard.model import NominalModel
 
+from .estimate import IC, STATE_DIM
 from .params import EstimatorParams
 
 _EPS = 1.0e-6  # forward-difference step for the Jacobian (m/s, rad, rad/s)
@@ -38,7 +43,7 @@ class ProcessModel:
     """One prediction step of the estimator's state; fills :attr:`F` and :attr:`Q` for it."""
 
     __slots__ = ("_model", "_period", "_count", "_jac", "_qv", "_qw", "_qt", "_qd",
-                 "_qb0", "_slip2", "_slip_b", "F", "Q")  # fmt: skip
+                 "_qb0", "_slip2", "_slip_b", "_tau_c", "_var_c", "_hc", "_fc", "F", "Q")  # fmt: skip
 
     def __init__(self, params: EstimatorParams) -> None:
         self._model = NominalModel(params.robot, gravity_factor=params.gravity_factor)
@@ -52,8 +57,12 @@ class ProcessModel:
         self._qb0 = params.q_encoder_offset_rad2_s
         self._slip2 = params.odometry_slip_fraction**2
         self._slip_b = -params.encoder_sign / params.robot.radius_m
-        self.F = np.eye(6)
-        self.Q = np.zeros((6, 6))
+        self._tau_c = params.imu_pitch_bias_tau_s
+        self._var_c = params.imu_pitch_bias_sigma_rad**2
+        self._hc = math.nan  # the step F_cc and Q_cc were computed for
+        self._fc = 1.0
+        self.F = np.eye(STATE_DIM)
+        self.Q = np.zeros((STATE_DIM, STATE_DIM))
 
     def refresh_jacobian(self) -> None:
         """Recompute the Jacobian at the next step."""
@@ -63,7 +72,7 @@ class ProcessModel:
         """Propagate ``s`` by ``h_s`` holding ``tau_nm``: ``(new state, state derivative)``.
 
         Also sets :attr:`F` and :attr:`Q` for the covariance step."""
-        x, v, phi, w, d, b = s
+        x, v, phi, w, d, b, c = s
         dyn = self._model.dynamics(v, phi, w)
         g1, g2 = dyn.g1_m_s2_per_nm, dyn.g2_rad_s2_per_nm
         a = dyn.f1_m_s2 + g1 * tau_nm + d
@@ -75,15 +84,17 @@ class ProcessModel:
         hh = 0.5 * h_s * h_s
         v1 = v + a * h_s
         w1 = w + al * h_s
-        new = [x + v * h_s + a * hh, v1, phi + w * h_s + al * hh, w1, d, b]
-        return new, [v1, a, w1, al, 0.0, 0.0]
+        fc = self._fc
+        new = [x + v * h_s + a * hh, v1, phi + w * h_s + al * hh, w1, d, b, c * fc]
+        return new, [v1, a, w1, al, 0.0, 0.0, -c / self._tau_c]
 
     def derivative(self, s: list[float], tau_nm: float) -> list[float]:
         """``s'`` at ``s`` (for referring a measurement to a nearby time)."""
-        _x, v, phi, w, d, _b = s
+        _x, v, phi, w, d, _b, c = s
         dyn = self._model.dynamics(v, phi, w)
         return [v, dyn.f1_m_s2 + dyn.g1_m_s2_per_nm * tau_nm + d, w,
-                dyn.f2_rad_s2 + dyn.g2_rad_s2_per_nm * tau_nm, 0.0, 0.0]  # fmt: skip
+                dyn.f2_rad_s2 + dyn.g2_rad_s2_per_nm * tau_nm, 0.0, 0.0,
+                -c / self._tau_c]  # fmt: skip
 
     def _jacobian(
         self, v: float, phi: float, w: float, f1: float, f2: float, g1: float, g2: float
@@ -139,3 +150,8 @@ class ProcessModel:
         Q[0, 0] += qs
         Q[0, 5] = Q[5, 0] = self._slip_b * qs
         Q[5, 5] = self._qb0 * h + self._slip_b * self._slip_b * qs
+        if h != self._hc:  # the loop's step is fixed: exp() once, not per tick
+            self._hc = h
+            fc = math.exp(-h / self._tau_c)
+            self._fc = fc
+            F[IC, IC], Q[IC, IC] = fc, self._var_c * (1.0 - fc * fc)

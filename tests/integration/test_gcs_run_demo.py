@@ -20,22 +20,21 @@ import pytest
 DEMO_LIMIT_S = 180.0
 MAVLOGDUMP = Path(sys.executable).with_name("mavlogdump.py")
 
-# Telemetry against the desk: the telemetry trace is the vehicle's ESTIMATED state (RTK + IMU
-# fusion) at the stream rate (50 Hz asked; ~25 Hz of vehicle time in lockstep at ~2x real time),
-# with torque and references interpolated from NAMED_VALUE_FLOAT, whereas the desk samples the
-# TRUE plant state at 500 Hz. A 5 cm / 1 s band crossing therefore moves by up to a couple of
-# sample periods plus the estimator's lag and noise (a few cm on a slowly shrinking error shifts
-# the crossing by tenths of a second): 1 s on t_r. Peaks are missed between samples and biased
-# by the estimate (RTK noise ~1-2 cm, estimator lag at the start transient): 0.3 m on ex_max.
+# Telemetry against the desk. The demo's simulator and the desk's --sensors noisy run the same
+# plant and the same emulated devices from the same seed, but the full stack puts the vehicle's
+# ESTIMATED state (what it sends) at the stream rate (50 Hz asked; ~25 Hz of vehicle time in
+# lockstep at ~2x real time) into the indicators, with torque and references interpolated from
+# NAMED_VALUE_FLOAT, while the desk samples the TRUE plant state at 500 Hz. The devices' frames
+# also reach the estimator through real ptys and a CAN hub, so they are fused a tick or two
+# later than on the desk and the noise realisation drifts apart after the first ticks. The 5 cm
+# band crossing therefore moves by a couple of sample periods plus the estimator's error on a
+# slowly shrinking e_x (1 cm of e_x is ~0.2 s of crossing on the F-AIHSMC's final approach):
+# 1 s on t_r, measured 0.45 s (9.40 against 8.95 s for seed 0), against a seed-to-seed spread of
+# 7.4-9.7 s. Peaks are missed between samples and biased by the estimate (RTK noise ~1-2 cm,
+# estimator lag at the start transient): 0.3 m on ex_max.
 T_R_TOL_S = 1.0
 EX_MAX_TOL_M = 0.3
-
-VEHICLE_GAP = (
-    "vehicle side, not the ground station: the default F-AIHSMC fed by the onboard estimator "
-    "does not settle into the 5 cm band (its position is slaved to the pendulum angle, "
-    "e_x = -5.7 e_phi at equilibrium, and the estimated angle wanders by tenths of a degree); "
-    "the same happens on the desk with --sensors noisy. HSMC agrees with the desk exactly, "
-    "see test_hsmc_demo_agrees_with_the_desk")
+DEMO_SEED = 0
 
 
 def _env(tmp: Path) -> dict[str, str]:
@@ -79,7 +78,7 @@ def demo(tmp_path_factory: pytest.TempPathFactory) -> Demo:
     began = time.monotonic()
     proc = subprocess.run(
         [sys.executable, "-m", "ground.cli", "demo", "--exp", "1", "--controller", "fai-hsmc",
-         "--json", "--catalog", str(tmp / "runs.sqlite")],
+         "--seed", str(DEMO_SEED), "--json", "--catalog", str(tmp / "runs.sqlite")],
         capture_output=True, text=True, timeout=DEMO_LIMIT_S + 30, env=_env(tmp),
         stdin=subprocess.DEVNULL)
     return Demo(proc, time.monotonic() - began, tmp)
@@ -112,6 +111,7 @@ def test_demo_runs_the_stack_logs_the_run_and_stops_everything(demo: Demo) -> No
     doc = json.loads(shown.stdout)
     assert Path(doc["tlog"]) == tlog
     assert doc["parameters"]["ctl_type"] == 0 and doc["indicators"]["source"] == "telemetry"
+    assert doc["parameters"]["sim_seed"] == DEMO_SEED
 
     dumped = subprocess.run([sys.executable, str(MAVLOGDUMP), "--types",
                              "HEARTBEAT,LOCAL_POSITION_NED", str(tlog)],
@@ -128,14 +128,16 @@ def test_demo_runs_the_stack_logs_the_run_and_stops_everything(demo: Demo) -> No
     assert csv.read_text().startswith("t_s,x_m,x_ref_m")
 
 
-@pytest.mark.xfail(reason=VEHICLE_GAP, strict=False)
 def test_demo_converges_and_agrees_with_the_desk_experiment(demo: Demo) -> None:
+    """Same controller, course and sensor seed: the full stack against ``experiment --sensors
+    noisy`` (the tolerances above)."""
     desk_proc = subprocess.run(
         [sys.executable, "-m", "sim_bridge.cli", "experiment", "--exp", "1", "--controller",
-         "fai-hsmc", "--json"], capture_output=True, text=True, timeout=120)
+         "fai-hsmc", "--sensors", "noisy", "--seed", str(DEMO_SEED), "--json"],
+        capture_output=True, text=True, timeout=120)
     assert desk_proc.returncode == 0, desk_proc.stderr[-2000:]
     desk, tel = json.loads(desk_proc.stdout), demo.report
-    assert desk["source"] == "desk"
+    assert desk["source"] == "desk" and desk["sensors"] == "noisy"
     assert tel["converged"] is True, tel.get("ended_early")
     assert demo.proc.returncode == 0
     assert tel["stage1"]["t_r_s"] is not None and desk["stage1"]["t_r_s"] is not None
