@@ -42,8 +42,8 @@ _EPS = 1.0e-6  # forward-difference step for the Jacobian (m/s, rad, rad/s)
 class ProcessModel:
     """One prediction step of the estimator's state; fills :attr:`F` and :attr:`Q` for it."""
 
-    __slots__ = ("_model", "_period", "_count", "_jac", "_qv", "_qw", "_qt", "_qd",
-                 "_qb0", "_slip2", "_slip_b", "_tau_c", "_var_c", "_hc", "_fc", "F", "Q")  # fmt: skip
+    __slots__ = ("_model", "_period", "_count", "_jac", "_qv", "_qw", "_qt", "_qd", "_qb0",
+                 "_slip2", "_slip_b", "_tau_c", "_var_c", "_hc", "_fc", "F", "Q")  # fmt: skip
 
     def __init__(self, params: EstimatorParams) -> None:
         self._model = NominalModel(params.robot, gravity_factor=params.gravity_factor)
