@@ -134,8 +134,8 @@ class EstimatorParams:
         positive = (
             "encoder_angle_sigma_rad", "encoder_rate_sigma_rad_s", "imu_pitch_sigma_rad",
             "imu_rate_sigma_rad_s", "imu_pitch_bias_tau_s", "rtk_speed_sigma_m_s",
-            "rtk_sigma_floor_m", "rtk_good_sigma_m", "rtk_max_sigma_m", "fresh_window_s", "max_predict_gap_s",
-            "max_predict_step_s", "nis_recent_samples",
+            "rtk_sigma_floor_m", "rtk_good_sigma_m", "rtk_max_sigma_m", "fresh_window_s",
+            "max_predict_gap_s", "max_predict_step_s", "nis_recent_samples",
             "nis_cap_factor", "diverged_nis_per_dof", "init_sigma_xd_m_s",
             "init_sigma_phid_rad_s", "init_sigma_d_m_s2", "rtk_timeout_s", "imu_timeout_s",
             "encoder_timeout_s",
