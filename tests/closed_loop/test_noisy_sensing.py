@@ -36,8 +36,9 @@ def test_given_a_seed_then_a_noisy_run_repeats_exactly() -> None:
 def test_given_the_imus_wandering_pitch_error_when_fai_hsmc_then_it_converges(seed: int) -> None:
     """F-AIHSMC computes ``e''`` from the model at the measured angle, so a pitch error ``b``
     parks ``e_x`` at about 120 b (m/rad: 0.5 m for the emulated MTi's 0.25 deg); the estimator's
-    Gauss-Markov pitch-error state brings that inside the 5 cm band (seeds 0-5: t_r 7.4-9.7 s
-    against 8.3 s with the true state; without the state only 1 of them converged)."""
+    Gauss-Markov pitch-error state brings that inside the 5 cm band in 10 of seeds 0-11 (t_r
+    7.4-9.6 s against 8.3 s with the true state; 8 and 9 enter the band after stage 1);
+    without that state none of the twelve converged."""
     report = run_experiment(
         make_controller("fai-hsmc"), DeskSetup(sensors="noisy", seed=seed)
     ).report
