@@ -31,15 +31,37 @@ def _experiment(run: Run) -> int:
     return int(run.experiment)  # type: ignore[arg-type]
 
 
+def _profile(run: Run) -> Any:
+    """The run's speed profile (``run --profile``), None for an experiment run."""
+    stored = (run.parameters or {}).get("profile")
+    if not isinstance(stored, dict) or run.experiment in (1, 2, 3):
+        return None
+    from ground.profile import ProfileError, parse_profile
+
+    try:
+        return parse_profile({"name": stored.get("name", run.id),
+                              "segment": stored.get("segments", [])},
+                             Path(str(stored.get("path", run.id))))
+    except ProfileError as exc:
+        raise GcsError(f"run {run.id}: its stored profile is unreadable: {exc}") from exc
+
+
 def _report(run: Run) -> dict[str, Any]:
     """The stored indicators, else computed from the tlog (e.g. an aborted run)."""
     if run.indicators:
         return dict(run.indicators)
+    from ground.analysis.profile_metrics import profile_indicators
     from ground.analysis.telemetry import TelemetryError, telemetry_indicators
 
+    profile = _profile(run)
     try:
-        report = telemetry_indicators(_tlog(run), _experiment(run), controller=run.controller,
-                                      sysid=run.vehicle_sysid)
+        if profile is not None:
+            report = profile_indicators(_tlog(run), profile.segments, profile=profile.to_json(),
+                                        controller=run.controller or "",
+                                        sysid=run.vehicle_sysid)
+        else:
+            report = telemetry_indicators(_tlog(run), _experiment(run),
+                                          controller=run.controller, sysid=run.vehicle_sysid)
     except TelemetryError as exc:
         raise GcsError(f"run {run.id}: no indicators from its tlog: {exc}") from exc
     report["run_id"], report["tlog"] = run.id, str(run.tlog)
@@ -54,7 +76,7 @@ def list_runs(args: argparse.Namespace) -> int:
              "converged": (r.indicators or {}).get("converged"),
              "tlog": None if r.tlog is None else str(r.tlog)} for r in runs]
     lines = [f"{'id':<22} {'started':<25} {'exp':>3}  {'controller':<10} outcome"]
-    lines += [f"{r['id']:<22} {r['started']:<25} {r['experiment'] or '-'!s:>3}  "
+    lines += [f"{r['id']:<22} {r['started']:<25} {r['experiment'] or 'prf'!s:>3}  "
               f"{r['controller'] or '?':<10} {r['outcome']}" for r in rows]
     emit(args, rows, "\n".join(lines) if rows else "no runs in the catalog")
     return 0
@@ -84,7 +106,13 @@ def report_run(args: argparse.Namespace) -> int:
     with open_catalog(args) as catalog:
         run = _show(catalog, args.run)
     report = _report(run)
-    emit(args, finite(report), format_table([report], paper_results()) + f"\nrun {run.id}")
+    if report.get("segments") is not None:
+        from ground.analysis.profile_metrics import format_profile_report
+
+        human = format_profile_report(report)
+    else:
+        human = format_table([report], paper_results())
+    emit(args, finite(report), human + f"\nrun {run.id}")
     return 0
 
 

@@ -1,4 +1,5 @@
-"""``spherepilot-gcs run`` and ``demo``: one of the paper's experiments through MAVLink.
+"""``spherepilot-gcs run`` and ``demo``: one of the paper's experiments (or a speed-profile
+file) through MAVLink.
 
 ``run`` (against whatever vehicle ``--master`` reaches): open ONE link for the whole run (the
 vehicle's GCS failsafe holds it when our heartbeat stops), start a catalog run, log a tlog of
@@ -6,6 +7,10 @@ both directions (``Link.add_listener``), optionally set ``CTL_TYPE``, raise the 
 upload the speed profile (MAV_CMD_DO_CHANGE_SPEED + MAV_CMD_NAV_DELAY, see interfaces.md), arm
 (retrying while the estimator is not ready), AUTO, wait for the mission to end, HOLD, disarm,
 compute the indicators from the tlog and close the run (complete / failed / aborted).
+``run --profile FILE`` does the same with a speed-profile file (``ground.profile``: timed and
+distance segments) instead of an experiment; its indicators are per segment and per run
+against the vehicle's own reference (``ground.analysis.profile_metrics``). A refused upload
+(MISSION_ACK with a MAV_MISSION_RESULT) fails the run before anything is armed.
 
 ``demo``: the same against the simulator and the onboard service started here as PROCESSES
 (``python -m sim_bridge.cli serve`` and ``python -m onboard run``; never imported), all of which
@@ -26,7 +31,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +45,7 @@ from ground.link import Link, LinkOptions
 from ground.mavtypes import Message
 from ground.mission_client import MissionClient, MissionItem
 from ground.params_client import ParamClient
+from ground.profile import Profile
 from ground.runlog import RunCatalog, RunLogError, TlogWriter, default_catalog_path
 from ground.statustext import SEVERITY_WARNING
 
@@ -176,13 +183,58 @@ def _controller_on_vehicle(params: ParamClient) -> str:
         return ""
 
 
-def execute_run(link: Link, catalog: RunCatalog, experiment: int, controller: str | None, *,
-                extra_parameters: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The whole run on an open link; returns the indicator report (+ run_id, tlog)."""
+@dataclass(frozen=True, slots=True)
+class _Plan:
+    """What one run drives and how it is analysed: the paper's experiment or a profile."""
+
+    what: str  # for the progress lines, e.g. "experiment 1 (3 m/s for 20 s)"
+    word: str  # "experiment" or "profile"
+    items: list[MissionItem]
+    wait_s: float  # vehicle seconds of AUTO before we stop it ourselves (+ END_MARGIN_S)
+    parameters: dict[str, Any]
+    analyse: Callable[[Path, str, int, dict[str, Any]], dict[str, Any]]  # tlog, ctl, sysid, extra
+
+
+def _experiment_plan(experiment: int) -> _Plan:
     from ground.analysis.metrics import EXPERIMENTS
-    from ground.analysis.telemetry import TelemetryError, telemetry_indicators
+    from ground.analysis.telemetry import telemetry_indicators
 
     exp = EXPERIMENTS[experiment]
+
+    def analyse(tlog: Path, controller: str, sysid: int, extra: dict[str, Any]) -> dict[str, Any]:
+        return telemetry_indicators(tlog, exp, controller=controller, sysid=sysid, extra=extra)
+
+    return _Plan(f"experiment {experiment} ({exp.speed_mps:g} m/s for {exp.duration_s:g} s)",
+                 "experiment", mission_items(exp.speed_mps, exp.duration_s), exp.duration_s,
+                 {"experiment": experiment, "speed_mps": exp.speed_mps,
+                  "duration_s": exp.duration_s,
+                  "mission": [{"speed_mps": exp.speed_mps, "duration_s": exp.duration_s}]},
+                 analyse)
+
+
+def _profile_plan(profile: Profile) -> _Plan:
+    from ground.analysis.profile_metrics import profile_indicators
+
+    def analyse(tlog: Path, controller: str, sysid: int, extra: dict[str, Any]) -> dict[str, Any]:
+        return profile_indicators(tlog, profile.segments, profile=profile.to_json(),
+                                  controller=controller, sysid=sysid, extra=extra)
+
+    return _Plan(profile.describe(), "profile", profile.mission_items(), profile.wait_s,
+                 {"profile": profile.to_json(), "nominal_s": profile.nominal_s,
+                  "mission": [s.to_json() for s in profile.segments]}, analyse)
+
+
+def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, controller: str | None,
+                *, profile: Profile | None = None,
+                extra_parameters: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The whole run on an open link: the paper's ``experiment`` or, instead, a speed
+    ``profile``; returns the indicator report (+ run_id, tlog)."""
+    from ground.analysis.telemetry import TelemetryError
+
+    if (profile is None) == (experiment is None):
+        raise InputError("give exactly one of an experiment (--exp) or a profile (--profile)")
+    plan = _profile_plan(profile) if profile is not None else _experiment_plan(int(
+        experiment or 0))
     params = ParamClient(link)
     if controller is not None:
         params.set("CTL_TYPE", float(CONTROLLERS[controller]))
@@ -191,18 +243,17 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int, controller: st
         name = _controller_on_vehicle(params)
     v = link.vehicle
     parameters: dict[str, Any] = {
-        "experiment": experiment, "controller": name, "ctl_type": CONTROLLERS.get(name),
-        "speed_mps": exp.speed_mps, "duration_s": exp.duration_s,
+        **plan.parameters, "controller": name, "ctl_type": CONTROLLERS.get(name),
         "master": link.options.master, "stream_rate_hz": STREAM_RATE_HZ,
-        "mission": [{"speed_mps": exp.speed_mps, "duration_s": exp.duration_s}],
         **(extra_parameters or {}),
     }
-    run = catalog.start_run(controller=name, experiment=experiment, vehicle_sysid=v.sysid,
+    run = catalog.start_run(controller=name, experiment=experiment,
+                            profile=None if profile is None else str(profile.path),
+                            vehicle_sysid=v.sysid,
                             vehicle=f"{v.type_name} / {v.autopilot_name}",
                             parameters=parameters)
     assert run.tlog is not None
-    say(f"run {run.id}: experiment {experiment} ({exp.speed_mps:g} m/s for "
-        f"{exp.duration_s:g} s), controller {name or '?'}; tlog {run.tlog}")
+    say(f"run {run.id}: {plan.what}, controller {name or '?'}; tlog {run.tlog}")
     writer = TlogWriter(run.tlog)
 
     def log(msg: Message, sent: bool) -> None:
@@ -215,12 +266,12 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int, controller: st
     report: dict[str, Any] | None = None
     try:
         rates = _set_rates(link)
-        MissionClient(link).upload(mission_items(exp.speed_mps, exp.duration_s))
-        say("mission uploaded; arming")
+        MissionClient(link).upload(plan.items)
+        say(f"mission uploaded ({len(plan.items)} items); arming")
         _arm_when_ready(link)
         commands.set_mode(link, commands.ModeRequest(name="AUTO"))
         say("armed, AUTO: running")
-        why = _wait_mission(link, exp.duration_s)
+        why = _wait_mission(link, plan.wait_s)
         say(f"mission over ({why}): HOLD, disarm")
         commands.set_mode(link, commands.ModeRequest(name="HOLD"))
         if _is_armed(link.last_heartbeat()):
@@ -229,9 +280,8 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int, controller: st
         unsubscribe()
         writer.close()
         try:
-            report = telemetry_indicators(
-                run.tlog, exp, controller=name, sysid=v.sysid,
-                extra={"run_id": run.id, "tlog": str(run.tlog), "stream_rates_hz": rates})
+            report = plan.analyse(run.tlog, name, v.sysid, {
+                "run_id": run.id, "tlog": str(run.tlog), "stream_rates_hz": rates})
         except TelemetryError as exc:
             raise StageError(f"indicators from {run.tlog}: {exc}") from exc
         texts = [t.text for t in link.texts.since(text_mark, sysid=v.sysid,
@@ -242,7 +292,7 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int, controller: st
             left = report.get("telemetry", {}).get("left_auto_s")
             cause = next((t for t in reversed(texts) if "failsafe" in t.lower()),
                          texts[-1] if texts else "no reason given")
-            report["ended_early"] = (f"the vehicle ended the experiment at t = "
+            report["ended_early"] = (f"the vehicle ended the {plan.word} at t = "
                                      f"{left if left is None else round(left, 2)} s: {cause}")
         outcome = "complete" if complete else "failed"
     except KeyboardInterrupt:
@@ -267,9 +317,11 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int, controller: st
 def print_report(args: argparse.Namespace, report: dict[str, Any]) -> None:
     from ground.analysis.metrics import format_table
     from ground.analysis.paper import paper_results
+    from ground.analysis.profile_metrics import format_profile_report
 
-    human = (format_table([report], paper_results())
-             + f"\nrun {report.get('run_id')}  tlog {report.get('tlog')}")
+    table = (format_profile_report(report) if report.get("segments") is not None
+             else format_table([report], paper_results()))
+    human = table + f"\nrun {report.get('run_id')}  tlog {report.get('tlog')}"
     if report.get("plot"):
         human += f"\nplot {report['plot']}"
     emit(args, finite(report), human)
@@ -287,7 +339,8 @@ def run_handler(args: argparse.Namespace) -> int:
     with open_catalog(args) as catalog:
         link = Link.connect(link_options(args))
         try:
-            report = execute_run(link, catalog, args.exp, args.controller)
+            report = execute_run(link, catalog, args.exp, args.controller,
+                                 profile=getattr(args, "profile", None))
         finally:
             link.close()
     print_report(args, report)

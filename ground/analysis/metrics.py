@@ -197,7 +197,7 @@ def reach_time_s(t: np.ndarray, x: np.ndarray, x_start_m: float) -> float | None
     return float(t[i - 1] + (x_start_m - x[i - 1]) / (x[i] - x[i - 1]) * (t[i] - t[i - 1]))
 
 
-def _torque(t: np.ndarray, tau: np.ndarray) -> tuple[float | None, float | None]:
+def torque_indicators(t: np.ndarray, tau: np.ndarray) -> tuple[float | None, float | None]:
     """(max |tau|, total variation of tau per second), ignoring non-finite samples."""
     finite = tau[np.isfinite(tau)]
     tau_max = float(np.max(np.abs(finite))) if finite.size else None
@@ -247,7 +247,7 @@ def indicators(trace: Trace, experiment: Experiment, *,
         t_r2[str(name)] = None if reach is None else convergence_time_s(
             t, e_x, reach, band, end_s=experiment.duration_s)
     lost = not (np.all(np.isfinite(e_x)) and np.all(np.isfinite(e_phi)))
-    tau_max, tau_tv = _torque(t, tau)
+    tau_max, tau_tv = torque_indicators(t, tau)
     s1 = _window(t, 0.0, experiment.stage1_end_s, include_end=False)
     s2 = _window(t, experiment.stage1_end_s, experiment.duration_s, include_end=True)
     report: dict[str, Any] = {

@@ -86,7 +86,7 @@ class TelemetryRun:
     vehicle: str
 
 
-def _find_start(log: TelemetryLog, speed: float) -> Start:
+def find_start(log: TelemetryLog, speed: float) -> Start:
     beats = log.heartbeats
     first = next((i for i, b in enumerate(beats)
                   if b.custom_mode == AUTO_MODE and b.armed and math.isfinite(b.t_s)), None)
@@ -133,7 +133,7 @@ def _rest_x(t: np.ndarray, x: np.ndarray, at_s: float) -> float:
     return float(x[max(i, 0)])
 
 
-def _resample(series: Series | None, epoch: int, t_from: float,
+def resample(series: Series | None, epoch: int, t_from: float,
               t_dst: np.ndarray) -> np.ndarray | None:
     """``series`` (samples at or after ``t_from``) interpolated at ``t_dst``; ends held."""
     if series is None:
@@ -143,7 +143,7 @@ def _resample(series: Series | None, epoch: int, t_from: float,
     return np.interp(t_dst, t[keep], v[keep]) if np.any(keep) else None
 
 
-def _reference_x(log: TelemetryLog, start: Start, t_dst: np.ndarray,
+def reference_x(log: TelemetryLog, start: Start, t_dst: np.ndarray,
                  speed: float) -> tuple[np.ndarray, str]:
     """x_ref at ``t_dst`` (absolute): the samples after t0 plus (t0, x_start), extended past
     the last sample at its reference speed; ``x_start + speed (t - t0)`` without samples."""
@@ -155,7 +155,7 @@ def _reference_x(log: TelemetryLog, start: Start, t_dst: np.ndarray,
             t = np.concatenate(([start.boot_s], t[keep]))
             x = np.concatenate(([start.x_m], x[keep]))
             out = np.interp(t_dst, t, x)
-            v_last = _resample(log.named.get("v_ref_m_s"), start.epoch, start.boot_s,
+            v_last = resample(log.named.get("v_ref_m_s"), start.epoch, start.boot_s,
                                np.array([t[-1]]))
             past = t_dst > t[-1]
             out[past] = x[-1] + (speed if v_last is None else v_last[0]) * (t_dst[past] - t[-1])
@@ -163,7 +163,7 @@ def _reference_x(log: TelemetryLog, start: Start, t_dst: np.ndarray,
     return start.x_m + speed * (t_dst - start.boot_s), "x0 + v t"
 
 
-def _mission_end(log: TelemetryLog, start: Start, speed: float) -> float | None:
+def mission_end(log: TelemetryLog, start: Start, speed: float) -> float | None:
     """When the mission stopped: the first HEARTBEAT that is not AUTO-armed, or earlier, the
     instant the reference stopped advancing at the speed (a disarm or failsafe shows there
     at once, a heartbeat only up to a period later); None if it never stopped."""
@@ -189,9 +189,9 @@ def _mission_end(log: TelemetryLog, start: Start, speed: float) -> float | None:
 def build_run(log: TelemetryLog, experiment: Experiment | int = 1) -> TelemetryRun:
     """The experiment's trace from ``log`` (see the module docstring for t = 0)."""
     exp = EXPERIMENTS[experiment] if isinstance(experiment, int) else experiment
-    start = _find_start(log, exp.speed_mps)
+    start = find_start(log, exp.speed_mps)
     end = start.boot_s + exp.duration_s
-    left = _mission_end(log, start, exp.speed_mps)
+    left = mission_end(log, start, exp.speed_mps)
     left_early = left is not None and left < end - END_TOLERANCE_S
     stop = left if left_early and left is not None else end
     t_pos, x_pos = log.x_m.in_epoch(start.epoch)
@@ -199,12 +199,12 @@ def build_run(log: TelemetryLog, experiment: Experiment | int = 1) -> TelemetryR
     if np.count_nonzero(keep) < 2:
         raise TelemetryError("fewer than two LOCAL_POSITION_NED samples after the start")
     t_b = t_pos[keep]
-    pitch = _resample(log.pitch_rad, start.epoch, -math.inf, t_b)
+    pitch = resample(log.pitch_rad, start.epoch, -math.inf, t_b)
     if pitch is None:
         raise TelemetryError("no ATTITUDE in the tlog: the pendulum angle is needed")
-    x_ref, x_ref_source = _reference_x(log, start, t_b, exp.speed_mps)
-    phi_ref = _resample(log.named.get("phi_ref"), start.epoch, start.boot_s, t_b)
-    tau = _resample(log.named.get("tau_nm"), start.epoch, start.boot_s, t_b)
+    x_ref, x_ref_source = reference_x(log, start, t_b, exp.speed_mps)
+    phi_ref = resample(log.named.get("phi_ref"), start.epoch, start.boot_s, t_b)
+    tau = resample(log.named.get("tau_nm"), start.epoch, start.boot_s, t_b)
     _, vx = log.vx_m_s.in_epoch(start.epoch)
     _, wall = log.wall_s.in_epoch(start.epoch)
     t = t_b - start.boot_s
