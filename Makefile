@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench lint venv clean mavproxy-check
+.PHONY: demo test soak bench lint venv clean mavproxy-check results
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,8 +24,17 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+# The simulated-hour soak (tests/faults/test_soak.py): SOAK_SIM_S=7200 make soak for two hours.
+soak: $(STAMP)
+	$(BIN)/python -m pytest -m soak -s tests/faults/test_soak.py
+
 bench: $(STAMP)
 	$(BIN)/python -m bench.run
+
+# docs/results.md and docs/figures/: compare, ablate and robustness on the desk (~5 min on 2 free
+# cores; uses docs/gains/<controller>.toml where present).
+results: $(STAMP)
+	$(BIN)/python -m sim_bridge.results
 
 # MAVProxy (and its opencv/vtk dependencies) in .venv, then the MAVProxy flight test.
 mavproxy-check: $(STAMP)

@@ -1,5 +1,5 @@
 """Benchmarks of the onboard hot path: the estimator step and the fixed-rate loop on the wall
-clock (with the real estimator and F-AIHSMC as the tick's work)."""
+clock (with the whole vehicle tick as the work, see :func:`wall_loop`)."""
 
 from __future__ import annotations
 
@@ -47,9 +47,18 @@ def estimator_step_us(steps: int = 5000) -> dict[str, float]:
             "p99": round(float(np.percentile(arr, 99)), 1)}
 
 
-def wall_loop(rate_hz: float, seconds: float = 10.0) -> dict[str, float]:
-    """The loop on the wall clock with a representative tick: estimator predict + encoder
-    update (+ IMU at 400 Hz, RTK at 20 Hz) + the default F-AIHSMC step."""
+def wall_loop(rate_hz: float, seconds: float = 10.0, work: str = "vehicle") -> dict[str, float]:
+    """The loop on the wall clock (:class:`~onboard.clock.WallClock` + ControlLoop) for
+    ``seconds``.
+
+    ``work="vehicle"``: each tick is the whole onboard tick of :mod:`bench.tick_bench`
+    (``Vehicle.tick`` with F-AIHSMC flying GUIDED at 3 m/s) FOLLOWED by the emulated robot's
+    answer in the same thread (plant step, drive/IMU/RTK bytes decoded by the drivers), so
+    the period holds more work than the robot's: ``compute_*`` is the loop's whole tick,
+    ``vehicle_tick_*`` the onboard part. ``work="estimator"``: the old representative tick
+    (estimator predict + encoder update, IMU at 400 Hz, RTK at 20 Hz, F-AIHSMC step)."""
+    if work == "vehicle":
+        return _vehicle_wall_loop(rate_hz, seconds)
     est = _ready_estimator()
     controller = make_controller("fai-hsmc")
     dt = 1.0 / rate_hz
@@ -80,6 +89,64 @@ def wall_loop(rate_hz: float, seconds: float = 10.0) -> dict[str, float]:
         "overrun_pct": round(100.0 * clock.overruns / max(1, ticks), 3),
         "compute_p50_us": round(stats.compute_p50_us, 1),
         "compute_p99_us": round(stats.compute_p99_us, 1),
+        "ticks": float(ticks),
+    }
+
+
+def _vehicle_wall_loop(rate_hz: float, seconds: float) -> dict[str, float]:
+    from bench.tick_bench import GUIDED, _Stack
+
+    stack = _Stack(rate_hz, "fai-hsmc", None)
+    vehicle = stack.vehicle
+    try:
+        # arm and get moving on simulated time first (as fast as possible)
+        vehicle.set_mode(GUIDED)
+        for k in range(round(30.0 * rate_hz)):
+            stack.time.now_s = k * stack.dt_s
+            vehicle.tick(k * stack.dt_s)
+            stack.answer()
+            if k % 50 == 49 and vehicle.arm(True).result == 0:
+                break
+        if not vehicle.armed:
+            raise RuntimeError("the vehicle did not arm within 30 s of vehicle time")
+        vehicle.change_speed(3.0)
+        clock = WallClock(rate_hz)
+        ticks = int(seconds * rate_hz)
+        vehicle_us = np.zeros(ticks)
+        starts = np.zeros(ticks)  # every tick's start: percentiles over the whole run
+        count = [0]
+
+        def tick(t_s: float) -> None:
+            # vehicle time is the simulation's (one step per tick): an overrun skips clock
+            # ticks, not simulated time, so the drives' timeouts judge the data, not the CPU
+            t = stack.sim.time_s
+            stack.time.now_s = t
+            start = time.perf_counter()
+            i = min(count[0], ticks - 1)
+            starts[i] = start
+            vehicle.tick(t)
+            vehicle_us[i] = (time.perf_counter() - start) * 1e6
+            count[0] += 1
+            stack.answer()
+
+        loop = ControlLoop(clock, tick)
+        loop.run(lambda: count[0] >= ticks)
+        stats = loop.stats()
+        armed = vehicle.armed
+    finally:
+        stack.close()
+    if not armed:
+        raise RuntimeError("the vehicle disarmed during the wall-clock loop benchmark")
+    periods = np.diff(starts) * 1e6
+    return {
+        "period_p50_us": round(float(np.percentile(periods, 50)), 1),
+        "period_p99_us": round(float(np.percentile(periods, 99)), 1),
+        "period_max_us": round(float(periods.max()), 1),
+        "overrun_pct": round(100.0 * clock.overruns / max(1, ticks), 3),
+        "compute_p50_us": round(stats.compute_p50_us, 1),  # the last STATS_WINDOW ticks
+        "compute_p99_us": round(stats.compute_p99_us, 1),
+        "vehicle_tick_p50_us": round(float(np.percentile(vehicle_us, 50)), 1),
+        "vehicle_tick_p99_us": round(float(np.percentile(vehicle_us, 99)), 1),
         "ticks": float(ticks),
     }
 

@@ -18,9 +18,10 @@ from collections.abc import Sequence
 from importlib.metadata import PackageNotFoundError, version
 from typing import NoReturn
 
-from ground import cli_logs, cli_params, commands, run_command
+from ground import cli_logs, cli_params, commands, keygen, run_command
 from ground.cli_common import PROG, add_json, add_link_options, emit, vehicle_link
 from ground.errors import EXIT_USAGE, GcsError, InputError
+from ground.profile import Profile, ProfileError, load_profile
 
 EXIT_OK = 0
 WATCH_PERIOD_S = 1.0
@@ -198,10 +199,21 @@ def _add_params(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 # --- run / logs / demo -----------------------------------------------------------------------
+def _profile_arg(text: str) -> Profile:
+    try:
+        return load_profile(text)
+    except ProfileError as exc:
+        raise argparse.ArgumentTypeError(exc.message) from None
+
+
 def _experiment_args(p: _Parser, *, default_exp: int | None) -> None:
-    if default_exp is None:
-        p.add_argument("--exp", type=int, choices=(1, 2, 3), required=True,
-                       help="the paper's experiment: 1 (3.0 m/s), 2 (3.5 m/s), 3 (4.0 m/s)")
+    if default_exp is None:  # `run`: an experiment or a profile file
+        what = p.add_mutually_exclusive_group(required=True)
+        what.add_argument("--exp", type=int, choices=(1, 2, 3), default=None,
+                          help="the paper's experiment: 1 (3.0 m/s), 2 (3.5 m/s), 3 (4.0 m/s)")
+        what.add_argument("--profile", type=_profile_arg, metavar="FILE", default=None,
+                          help="a speed-profile TOML file instead: name = \"...\" and "
+                               "[[segment]] tables of speed_m_s with duration_s or distance_m")
     else:
         p.add_argument("--exp", type=int, choices=(1, 2, 3), default=default_exp,
                        help=f"the paper's experiment (default {default_exp})")
@@ -211,10 +223,11 @@ def _experiment_args(p: _Parser, *, default_exp: int | None) -> None:
 
 
 def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
-    p = _subcommand(sub, "run", "run one of the paper's experiments, log it, report",
-                    "Upload the experiment's speed profile, arm, AUTO, wait for the end, HOLD, "
-                    "disarm; log a tlog of both directions into the run catalog and print the "
-                    "indicators from telemetry beside the paper's (progress on stderr).")
+    p = _subcommand(sub, "run", "run one of the paper's experiments or a profile, log, report",
+                    "Upload the experiment's (or --profile FILE's) speed profile, arm, AUTO, "
+                    "wait for the end, HOLD, disarm; log a tlog of both directions into the run "
+                    "catalog and print the indicators from telemetry (an experiment's beside "
+                    "the paper's; a profile's per segment) with progress on stderr.")
     _experiment_args(p, default_exp=None)
     p.set_defaults(handler=run_command.run_handler)
 
@@ -257,7 +270,7 @@ def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = _Parser(prog=PROG, description="SpherePilot ground station over MAVLink 2: "
-                     "status, arm, mode, speed, stop, params, run, logs, demo")
+                     "status, arm, mode, speed, stop, params, run, logs, demo, keygen")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     add_link_options(parser, top=True)
     add_json(parser, top=True)
@@ -273,6 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub)
     _add_logs(sub)
     _add_demo(sub)
+    keygen.add_keygen(sub, add_json)
     return parser
 
 

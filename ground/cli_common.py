@@ -56,8 +56,9 @@ def add_link_options(parser: argparse.ArgumentParser, *, top: bool) -> None:
                        help="the vehicle's MAVLink system id, when several share the link "
                             "(default: the first vehicle heard)")
     group.add_argument("--signing-key", metavar="FILE", default=default(None),
-                       help="32-byte MAVLink 2 signing key: sign what we send, accept only "
-                            "correctly signed messages")
+                       help="MAVLink 2 signing key file (32 raw bytes; make one with "
+                            "'keygen FILE'): sign everything we send, accept only correctly "
+                            "signed messages")
     group.add_argument("--timeout", type=_timeout, metavar="S", default=default(
         DEFAULT_TIMEOUT_S), help="how long to wait for the vehicle and for each answer "
                                  f"(default {DEFAULT_TIMEOUT_S:g} s)")

@@ -46,6 +46,7 @@ HEARTBEAT_PERIOD_S = 1.0
 ACK_TIMEOUT_S = 1.0  # per attempt; attempts repeat until the operation's time-out
 TEXT_GRACE_S = 0.6  # a refusal's STATUSTEXT may follow its COMMAND_ACK by this much
 SIGNING_LINK_ID = 1
+SIGNING_EPOCH_S = 1_420_070_400  # MAVLink 2 signing timestamps: 10 us ticks since 2015-01-01
 _POLL_S = 0.05
 Listener = Callable[[Message, bool], None]
 """Called with every message received (``False``) and sent (``True``, already packed)."""
@@ -63,6 +64,11 @@ class LinkOptions:
     source_system: int = GCS_SYSID
     source_component: int = GCS_COMPID
     heartbeat_period_s: float = HEARTBEAT_PERIOD_S
+
+
+def signing_ticks(now_s: float) -> int:
+    """The MAVLink 2 signing timestamp for UNIX time ``now_s``."""
+    return max(0, int((now_s - SIGNING_EPOCH_S) * 100_000))
 
 
 class Link:
@@ -196,10 +202,16 @@ class Link:
         return lambda: self._listeners.remove(listener) if listener in self._listeners else None
 
     def send(self, msg: Message) -> None:
-        """Pack (sign) and write one message (LinkError if the link is closed)."""
+        """Pack (sign) and write one message (LinkError if the link is closed). A signed
+        message's timestamp is first raised to the wall clock: pymavlink only adds one per
+        message, so a long session would fall minutes behind, and a vehicle that restarted
+        (every sender is then a new stream) refuses streams over a minute old as replays."""
         with self._lock:
             if self._closed.is_set():
                 raise LinkError("the MAVLink link is closed")
+            signing = self._conn.mav.signing
+            if signing.sign_outgoing:
+                signing.timestamp = max(signing.timestamp, signing_ticks(time.time()))
             self._conn.mav.send(msg)
         self._notify(msg, True)
 

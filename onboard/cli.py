@@ -98,7 +98,15 @@ def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
                    help="MAVLink endpoint (pymavlink URL, repeatable); replaces the configured "
                         "ones (default udpout:127.0.0.1:14550)")
     p.add_argument("--signing-key", metavar="FILE",
-                   help="32-byte MAVLink 2 signing key: sign everything, refuse unsigned commands")
+                   help="MAVLink 2 signing key (32 raw bytes, 'spherepilot-gcs keygen FILE'): "
+                        "sign everything sent, refuse unsigned, wrongly signed and replayed "
+                        "commands, parameter sets, mission uploads and setpoints (overrides "
+                        "[signing] key)")
+    p.add_argument("--signing-allow-unsigned-read", action="store_true",
+                   help="with a key: still let a ground station without it request telemetry "
+                        "(SET_MESSAGE_INTERVAL, REQUEST_MESSAGE) and read parameters and the "
+                        "mission; anything that changes state stays refused "
+                        "([signing] allow_unsigned_read)")
     p.add_argument("--params", metavar="FILE",
                    help="parameter file to load at start and keep up to date (overrides "
                         "[storage] params)")
@@ -109,22 +117,13 @@ def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
     p.set_defaults(handler=_run)
 
 
-def _signing_key(path: str) -> bytes:
-    try:
-        key = open(path, "rb").read()  # noqa: SIM115  (tiny file, read at once)
-    except OSError as exc:
-        raise ConfigError(f"signing key {path} cannot be read: {exc.strerror}") from exc
-    if len(key) != 32:
-        raise ConfigError(f"signing key {path} must hold exactly 32 bytes, not {len(key)}")
-    return key
-
-
 def _run(args: argparse.Namespace) -> int:
     import dataclasses
     import logging
     from pathlib import Path
 
     from onboard.config import VehicleConfig
+    from onboard.mavlink.signing import read_key_file
     from onboard.service import ServiceOptions, run_service
 
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
@@ -138,8 +137,10 @@ def _run(args: argparse.Namespace) -> int:
         changes["params_path"] = Path(args.params)
     if args.log_dir:
         changes["log_dir"] = Path(args.log_dir)
+    if args.signing_allow_unsigned_read:
+        changes["signing_allow_unsigned_read"] = True
     config = dataclasses.replace(config, **changes)  # type: ignore[arg-type]
-    key = _signing_key(args.signing_key) if args.signing_key else None
+    key = read_key_file(args.signing_key) if args.signing_key else None
     return run_service(ServiceOptions(config, devices, key))
 
 

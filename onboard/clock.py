@@ -61,23 +61,54 @@ class WallClock:
 
 class LockstepClock:
     """The simulator advances one period per torque command and answers with the encoder
-    frame of the new period; ``wait_fn(timeout_s) -> bool`` waits for that frame."""
+    frame of the new period; ``wait_fn(timeout_s) -> bool`` waits for that frame.
+
+    ``lost_after_s`` None: the first unanswered wait loses the clock. Otherwise an unanswered
+    wait is a period whose frames were lost on the bus (the simulator stepped all the same, as
+    real time passes): the tick happens with stale data (counted in ``missed``; the drive's
+    encoder timeout judges it) and the clock is lost only after ``lost_after_s`` of wall time
+    without any answer. Without this, one lost frame pair deadlocked a lockstep run."""
 
     def __init__(
-        self, rate_hz: float, wait_fn: Callable[[float], bool], timeout_s: float = 1.0
+        self,
+        rate_hz: float,
+        wait_fn: Callable[[float], bool],
+        timeout_s: float = 1.0,
+        *,
+        lost_after_s: float | None = None,
+        time_fn: Callable[[], float] = time.monotonic,
     ) -> None:
         self.period_s = 1.0 / rate_hz
         self.overruns = 0
+        self.missed = 0
         self._wait_fn = wait_fn
         self._timeout_s = timeout_s
+        self._lost_after_s = lost_after_s
+        self._time_fn = time_fn
+        self._silent_since: float | None = None
         self._index = 0
 
     def next_tick(self) -> float | None:
         if self._index > 0 and not self._wait_fn(self._timeout_s):
-            return None
+            if not self._tick_anyway():
+                return None
+        else:
+            self._silent_since = None
         t_s = self._index * self.period_s
         self._index += 1
         return t_s
+
+    def _tick_anyway(self) -> bool:
+        """An unanswered period: True to tick with stale data, False when the clock is lost."""
+        if self._lost_after_s is None:
+            return False
+        now = self._time_fn()
+        if self._silent_since is None:
+            self._silent_since = now - self._timeout_s
+        if now - self._silent_since >= self._lost_after_s:
+            return False
+        self.missed += 1
+        return True
 
 
 def try_realtime_scheduling(priority: int = 50) -> str:

@@ -4,6 +4,11 @@
     [mavlink]
     urls = ["udpout:127.0.0.1:14550"]   # pymavlink URLs; loopback unless you say otherwise
     sysid = 1
+    [signing]            # MAVLink 2 signing (off without a key)
+    key = "signing.key"  # 32 raw bytes ('spherepilot-gcs keygen FILE'); --signing-key wins
+    allow_unsigned_read = false  # true: a GCS without the key may still read (telemetry
+                         # rates, REQUEST_MESSAGE, parameter/mission downloads), never change
+    timestamp = "signing-timestamp"  # last signing timestamp (default: in the state dir)
     [loop]
     realtime = false     # ask for SCHED_FIFO + mlockall (the systemd unit allows it)
     [storage]
@@ -21,11 +26,13 @@
 
 Relative paths are relative to the configuration file. Every table is optional. Without
 ``[storage]`` the parameters and logs live in ``$XDG_STATE_HOME/spherepilot`` (by default
-``~/.local/state/spherepilot``).
+``~/.local/state/spherepilot``), and so does the signing timestamp without
+``[signing] timestamp``.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 from dataclasses import dataclass, field
@@ -36,8 +43,12 @@ from onboard.errors import ConfigError
 from onboard.geo import GeoOrigin
 
 DEFAULT_MAVLINK_URL = "udpout:127.0.0.1:14550"
+SIGNING_TIMESTAMP_FILE = "signing-timestamp"
+MAX_RTK_DELAY_S = 1.0  # the estimator's delay buffer holds about a second
+MAX_ORIGIN_ABS = {"alt_m": 20_000.0, "heading_deg": 360.0}  # lat/lon: GeoOrigin checks them
 _TABLES: dict[str, dict[str, type | tuple[type, ...]]] = {
     "mavlink": {"urls": list, "sysid": int},
+    "signing": {"key": str, "allow_unsigned_read": bool, "timestamp": str},
     "loop": {"realtime": bool},
     "storage": {"params": str, "log_dir": str},
     "origin": {"lat_deg": (int, float), "lon_deg": (int, float), "alt_m": (int, float),
@@ -55,6 +66,14 @@ class Mounting:
     imu_pitch_sign: float = -1.0
     rtk_delay_s: float = 0.025
 
+    def __post_init__(self) -> None:
+        for name in ("encoder_sign", "imu_pitch_sign"):
+            if getattr(self, name) not in (-1.0, 1.0):
+                raise ValueError(f"mounting.{name} must be 1 or -1, not {getattr(self, name)!r}")
+        if not (math.isfinite(self.rtk_delay_s) and 0.0 <= self.rtk_delay_s <= MAX_RTK_DELAY_S):
+            raise ValueError(f"mounting.rtk_delay_s must be in [0, {MAX_RTK_DELAY_S:g}] s, not "
+                             f"{self.rtk_delay_s!r}")
+
 
 @dataclass(frozen=True, slots=True)
 class VehicleConfig:
@@ -67,6 +86,10 @@ class VehicleConfig:
     log_dir: Path | None = field(default_factory=lambda: state_dir() / "logs")
     origin: GeoOrigin = field(default_factory=GeoOrigin)
     mounting: Mounting = field(default_factory=Mounting)
+    signing_key_path: Path | None = None
+    signing_allow_unsigned_read: bool = False
+    signing_timestamp_path: Path | None = field(
+        default_factory=lambda: state_dir() / SIGNING_TIMESTAMP_FILE)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> VehicleConfig:
@@ -76,17 +99,29 @@ class VehicleConfig:
             doc = tomllib.loads(path.read_text(encoding="utf-8"))
         except OSError as exc:
             raise ConfigError(f"config {path} cannot be read: {exc.strerror}") from exc
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"config {path} is not UTF-8 text (byte {exc.start}): a TOML "
+                              "file is expected") from exc
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"config {path} is not valid TOML: {exc}") from exc
         tables = {name: _table(doc, name, path) for name in _TABLES}
         base = path.parent
-        mav, store = tables["mavlink"], tables["storage"]
+        mav, store, signing = tables["mavlink"], tables["storage"], tables["signing"]
         urls = tuple(mav.get("urls", [DEFAULT_MAVLINK_URL]))
         if not urls or not all(isinstance(u, str) and u for u in urls):
             raise ConfigError(f"config {path}: [mavlink] urls must be a list of pymavlink URLs")
         sysid = mav.get("sysid", 1)
         if not 1 <= sysid <= 255:
             raise ConfigError(f"config {path}: [mavlink] sysid must be 1..255, got {sysid}")
+        for key in ("key", "timestamp"):
+            if key in signing and not signing[key]:
+                raise ConfigError(f"config {path}: signing.{key} must be a file name")
+        for key, value in tables["origin"].items():
+            limit = MAX_ORIGIN_ABS.get(key, math.inf)
+            if not math.isfinite(value) or abs(value) > limit:
+                raise ConfigError(f"config {path}: origin.{key} must be a finite number"
+                                  f"{f' within +-{limit:g}' if limit < math.inf else ''}, "
+                                  f"not {value!r}")
         try:
             origin = GeoOrigin(**{k: float(v) for k, v in _origin_fields(tables["origin"]).items()})
             mounting = Mounting(**{k: float(v) for k, v in tables["mounting"].items()})
@@ -102,6 +137,12 @@ class VehicleConfig:
             log_dir=base / store["log_dir"] if "log_dir" in store else state_dir() / "logs",
             origin=origin,
             mounting=mounting,
+            signing_key_path=base / signing["key"] if "key" in signing else None,
+            signing_allow_unsigned_read=signing.get("allow_unsigned_read", False),
+            signing_timestamp_path=(
+                base / signing["timestamp"] if "timestamp" in signing
+                else state_dir() / SIGNING_TIMESTAMP_FILE
+            ),
         )
 
 

@@ -129,26 +129,36 @@ class NominalModel:
         ``phidd sin(phi)`` part moves to the left-hand side (the ``M~`` of eq. 8), so the model
         stays exact without iteration.
         """
-        p = self.params
-        m11, m12, m21, m22 = self.mass_matrix(phi_rad)
-        n1, n2 = self.nonlinear_terms(phi_rad, phid_rad_s)
-        r1 = -n1
-        r2 = -n2
+        return Dynamics(*self.dynamics_tuple(xd_m_s, phi_rad, phid_rad_s))
+
+    def dynamics_tuple(
+        self, xd_m_s: float, phi_rad: float, phid_rad_s: float
+    ) -> tuple[float, float, float, float]:
+        """:meth:`dynamics` as a plain ``(f1, f2, g1, g2)`` tuple, for the per-tick hot paths
+        (estimator, F-AIHSMC): the same arithmetic inline, without building a dataclass."""
+        sin, cos = math.sin, math.cos
+        c = cos(phi_rad)
+        m11, m12, m21, m22 = self._m11, self._m3rl * c, self._m3l * c, self._m22
+        s = sin(phi_rad)
+        pd2 = phid_rad_s**2
+        r1 = -(-self._m3rl * s * pd2)  # -N1 (eq. 1)
+        r2 = -(self.gravity_factor * self._m3gl * s)  # -N2
         if self.with_friction:
-            s, c = math.sin(phi_rad), math.cos(phi_rad)
-            sgn = smooth_sign(xd_m_s, self.sign_width_m_s)
-            tau_c = self.joint_friction_nm(xd_m_s, phid_rad_s)
-            normal_static_n = self._weight_n + self._m3l * phid_rad_s**2 * c
+            p = self.params
+            width = self.sign_width_m_s
+            sgn = math.tanh(xd_m_s / width) if width > 0.0 else smooth_sign(xd_m_s, width)
+            tau_c = -p.joint_viscous_nm_s_rad * (xd_m_s / p.radius_m + phid_rad_s)
+            normal_static_n = self._weight_n + self._m3l * pd2 * c
             r1 += tau_c - p.rolling_resistance_m * normal_static_n * sgn
-            r1 -= p.radius_m * self.drag_force_n(xd_m_s)
+            r1 -= p.radius_m * (self._drag_n_per_v2 * xd_m_s * abs(xd_m_s))
             r2 += tau_c
             m12 += p.rolling_resistance_m * self._m3l * s * sgn
         det = m11 * m22 - m12 * m21
-        return Dynamics(
-            f1_m_s2=(m22 * r1 - m12 * r2) / det,
-            f2_rad_s2=(m11 * r2 - m21 * r1) / det,
-            g1_m_s2_per_nm=(m22 - m12) / det,
-            g2_rad_s2_per_nm=(m11 - m21) / det,
+        return (
+            (m22 * r1 - m12 * r2) / det,
+            (m11 * r2 - m21 * r1) / det,
+            (m22 - m12) / det,
+            (m11 - m21) / det,
         )
 
     # --- eq. 13 ------------------------------------------------------------------------------

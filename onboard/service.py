@@ -8,6 +8,7 @@ zero torque, drives to IDLE, stop the endpoint, close the log, save the paramete
 from __future__ import annotations
 
 import logging
+import math
 import signal
 import threading
 import time
@@ -28,6 +29,8 @@ from onboard.estimation.params import estimator_params, estimator_params_from_st
 from onboard.log import LogWriter
 from onboard.loop import LOOP_PARAMS, ControlLoop
 from onboard.mavlink.endpoint import MavlinkEndpoint
+from onboard.mavlink.signing import SigningConfig, read_key_file
+from onboard.mavlink.signing_store import TimestampStore
 from onboard.modes import MODE_PARAMS
 from onboard.msgs import Reference
 from onboard.params import ParamStore
@@ -45,8 +48,13 @@ LOG_COLUMNS = (
 DIAGNOSTIC_COLUMNS = ("S", "S1", "S2", "Sd1", "Sd2", "mu1", "mu2", "eta1", "eta2", "u_raw",
                       "sat", "s1", "s2", "eta", "v_ref", "phi_ref", "i")
 STATS_EVERY_S = 1.0
-LOCKSTEP_FIRST_WAIT_S = 0.02  # wall time to wait for the last drive before trying the others
+LOCKSTEP_BURST_S = 0.005  # wall time for the rest of a period's frames once the first came
+LOCKSTEP_ANSWER_S = 0.25  # no frame of the period in this long: its frames were lost on the bus
+LOCKSTEP_LOST_S = 1.0  # no answer at all for this long (wall): the simulator is gone
+LOCKSTEP_MAX_OWED = 4  # late periods caught up at most (LOCKSTEP_LOST_S / LOCKSTEP_ANSWER_S)
 SAVE_DEBOUNCE_S = 0.5
+ENCODER_TIMEOUT_PERIODS = 3.5  # 3 periods without an estimate; the half keeps ages that are
+# exact multiples of the period off the comparison's edge (2 lost frames tripped it by rounding)
 
 
 class SimTime:
@@ -61,9 +69,34 @@ class SimTime:
 
 @dataclass
 class ServiceOptions:
+    """``signing_key`` (32 raw bytes) wins over the configuration's ``[signing] key`` file;
+    the configuration also says whether unsigned reads are admitted and where the signing
+    timestamp persists."""
+
     config: VehicleConfig
     devices: DeviceConfig
     signing_key: bytes | None = None
+
+
+def signing_setup(options: ServiceOptions) -> tuple[SigningConfig | None, TimestampStore | None]:
+    """The endpoint's signing policy and timestamp store (None, None: signing is off)."""
+    config = options.config
+    key = options.signing_key
+    if key is None and config.signing_key_path is not None:
+        key = read_key_file(config.signing_key_path)
+    if key is None:
+        if config.signing_allow_unsigned_read:
+            log.warning("signing: allow_unsigned_read without a key has no effect")
+        return None, None
+    try:
+        policy = SigningConfig(key, allow_unsigned_readonly=config.signing_allow_unsigned_read)
+    except ValueError as exc:
+        raise ConfigError(f"bad signing key: {exc}") from exc
+    path = config.signing_timestamp_path
+    store = TimestampStore(path) if path is not None else None
+    log.info("signing: on (unsigned reads %s; timestamp in %s)",
+             "admitted" if policy.allow_unsigned_readonly else "refused", path)
+    return policy, store
 
 
 def all_params() -> ParamStore:
@@ -105,6 +138,7 @@ def run_service(options: ServiceOptions) -> int:
     config, devices = options.config, options.devices
     if devices.can is None:
         raise ConfigError("no CAN bus configured: the drives are needed to run")
+    signing, signing_store = signing_setup(options)
     store = all_params()
     saver = None
     if config.params_path is not None:
@@ -121,7 +155,8 @@ def run_service(options: ServiceOptions) -> int:
         log.info("scheduling: %s", try_realtime_scheduling())
     bus = open_can_bus(devices.can.interface, devices.can.channel, devices.can.bitrate)
     opened: list[ImuReader | RtkReader] = []
-    drives = CanDriveClient(bus, DriveClientConfig.for_rate(devices.drives, rate_hz),
+    drives = CanDriveClient(bus, DriveClientConfig.for_rate(devices.drives, rate_hz,
+                                                           ENCODER_TIMEOUT_PERIODS),
                             time_fn=time_fn).start()
     try:
         imu = rtk = None
@@ -137,7 +172,7 @@ def run_service(options: ServiceOptions) -> int:
         vehicle = Vehicle(config, Devices(drives, imu, rtk, devices.drives), estimator, store,
                           rate_hz=rate_hz)
         endpoint = MavlinkEndpoint(vehicle, store, config.mavlink_urls, sysid=config.sysid,
-                                   signing_key=options.signing_key)
+                                   signing_key=signing, signing_store=signing_store)
         vehicle._statustext = endpoint.push_statustext
         return _run(vehicle, endpoint, drives, config, lockstep, rate_hz, sim_time)
     finally:
@@ -160,7 +195,8 @@ def _run(vehicle: Vehicle, endpoint: MavlinkEndpoint, drives: CanDriveClient,
     clock: Clock
     if lockstep:
         wait_for_step = _lockstep_waiter(drives, vehicle.devices.nodes)
-        clock = LockstepClock(rate_hz, wait_for_step)
+        clock = LockstepClock(rate_hz, wait_for_step, LOCKSTEP_ANSWER_S,
+                              lost_after_s=LOCKSTEP_LOST_S)
     else:
         clock = WallClock(rate_hz)
     watchdog = None
@@ -203,22 +239,32 @@ def _lockstep_waiter(drives: CanDriveClient, nodes: tuple[int, ...]) -> Callable
 
     It answers every command with one encoder frame per drive, in ascending node order, so
     the highest node's frame means the whole period has arrived. A drive that is rebooting
-    sends none: then any other drive's frame marks the period too."""
+    sends none: then any other drive's frame marks the period too. After an unanswered wait
+    (the clock ticked on without it) the late period may still come: the next wait takes it
+    together with the new one, so the vehicle never runs a period behind its data."""
     order = sorted(nodes, reverse=True)
-    seen = {n: drives.snapshot(n).encoder_frames for n in order}
+    seen = {n: drives.encoder_frames(n) for n in order}
+    owed = [0]  # unanswered waits whose periods may still arrive
 
     def refresh() -> bool:
         for n in order:
-            seen[n] = drives.snapshot(n).encoder_frames
+            seen[n] = drives.encoder_frames(n)
         return True
 
     def wait(timeout_s: float) -> bool:
-        if drives.wait_for_encoder(order[0], LOCKSTEP_FIRST_WAIT_S, after_frames=seen[order[0]]):
-            return refresh()
-        for node in order[1:]:
-            if drives.wait_for_encoder(node, timeout_s, after_frames=seen[node]):
-                return refresh()
-        return False
+        # Any node's frame starts the period's burst (a frame lost on the bus or a rebooting
+        # drive must not cost a long wait); the highest node's frame ends it.
+        if not drives.wait_for_any_encoder(seen, timeout_s):
+            owed[0] = min(owed[0] + 1, LOCKSTEP_MAX_OWED)
+            return False
+        if owed[0]:
+            drives.wait_for_any_encoder({n: c + owed[0] for n, c in seen.items()},
+                                        LOCKSTEP_ANSWER_S)
+            owed[0] = 0
+        else:
+            last = order[0]
+            drives.wait_for_encoder_count(last, LOCKSTEP_BURST_S, seen[last])
+        return refresh()
 
     return wait
 
@@ -239,6 +285,8 @@ def _open_log(
     writer = LogWriter(config.log_dir / f"onboard-{stamp}.splog", columns, on_full=on_full,
                        meta={"controller": vehicle.controller.name})
 
+    nans = (math.nan,) * len(DIAGNOSTIC_COLUMNS)
+
     def row(t_s: float, torque: float, reference: Reference, diag: dict[str, float]) -> None:
         est = vehicle.estimator.estimate()
         raw = vehicle.raw
@@ -248,7 +296,7 @@ def _open_log(
             raw["enc_pos_rad"], raw["enc_vel_rad_s"], raw["imu_pitch_rad"],
             1.0 if vehicle.armed else 0.0, float(vehicle.mode.number),
             compute_s() * 1e6,
-            *(diag.get(name, float("nan")) for name in DIAGNOSTIC_COLUMNS),
+            *map(diag.get, DIAGNOSTIC_COLUMNS, nans),  # diag.get(name, nan), at C speed
         ])
 
     vehicle.log_row = row

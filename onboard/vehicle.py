@@ -20,6 +20,7 @@ from onboard.config import VehicleConfig
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
+from onboard.drivers.drive_types import DriveSnapshot
 from onboard.errors import CommandError, SpherePilotError
 from onboard.estimation import EstimatorHealth, PlanarEstimator
 from onboard.mavlink.vehicle_api import (
@@ -117,6 +118,7 @@ class Vehicle:
         self.loop_healthy = True
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan}
         self._disarm_request: str | None = None
+        self._idle_heartbeat = -1  # drive 0 heartbeat count at the last IDLE re-sent
         self._warned_inconsistent = False
         self.log_row: Callable[[float, float, Reference, dict[str, float]], None] | None = None
 
@@ -147,9 +149,11 @@ class Vehicle:
         """One control period at vehicle time ``t_s``."""
         self._t_s = t_s
         self.estimator.predict(t_s, self._torque_nm)
-        self._read_sensors(t_s)
+        drives = self.devices.drives
+        snaps = [drives.snapshot(n) for n in self.devices.nodes]  # once per tick, for all below
+        self._read_sensors(t_s, snaps)
         estimate = self.estimator.estimate()
-        health = self._health()
+        health = self._health(snaps)
         with self._lock:
             if self._disarm_request is not None and self.armed:
                 self._statustext(2, f"Failsafe: {self._disarm_request}: disarming")
@@ -176,18 +180,35 @@ class Vehicle:
                     self._statustext(2, f"controller failed ({type(exc).__name__}): disarming")
                     self._disarm()
                     torque = 0.0
+            if not self.armed:
+                self._keep_drive_idle(snaps)
         self._torque_nm = torque if math.isfinite(torque) else 0.0
         self.devices.drives.set_input_torque(LONG_AXIS_NODE, self._torque_nm)
         if self.log_row is not None:
             self.log_row(t_s, self._torque_nm, self._reference, self._diagnostics)
         self._ticks += 1
         if self._ticks % self._telemetry_every == 0:
-            self._telemetry = self._build_telemetry(health)
+            self._telemetry = self._build_telemetry(health, snaps)
         if self._ticks % self._bus_poll_every == 0:
             self.devices.drives.request_bus_voltage(LONG_AXIS_NODE)
 
-    def _read_sensors(self, t_s: float) -> None:
-        drive = self.devices.drives.snapshot(LONG_AXIS_NODE)
+    def _keep_drive_idle(self, snaps: list[DriveSnapshot]) -> None:
+        """Disarmed, drive 0 must be IDLE: a heartbeat still saying CLOSED_LOOP_CONTROL (its
+        Set_Axis_State was lost on the bus, or a killed predecessor left it armed) gets IDLE
+        again, once per heartbeat."""
+        nodes = self.devices.nodes
+        if LONG_AXIS_NODE not in nodes:
+            return
+        drive = snaps[nodes.index(LONG_AXIS_NODE)]
+        if (drive.axis_state == AxisState.CLOSED_LOOP_CONTROL
+                and drive.heartbeat_frames != self._idle_heartbeat):
+            self._idle_heartbeat = drive.heartbeat_frames
+            self.devices.drives.set_axis_state(LONG_AXIS_NODE, AxisState.IDLE)
+
+    def _read_sensors(self, t_s: float, snaps: list[DriveSnapshot]) -> None:
+        nodes = self.devices.nodes
+        drive = (snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes
+                 else self.devices.drives.snapshot(LONG_AXIS_NODE))
         if drive.encoder_frames != self._seen["encoder"] and drive.pos_rad is not None:
             self._seen["encoder"] = drive.encoder_frames
             velocity = drive.vel_rad_s if drive.vel_rad_s is not None else 0.0
@@ -206,8 +227,10 @@ class Vehicle:
                 self._seen["rtk"] = fix.gga_rx_time_s or 0.0
                 self.inputs.rtk(t_s, fix.gga, fix.vtg, fix.gst)
 
-    def _health(self) -> VehicleHealth:
-        snaps = [self.devices.drives.snapshot(n) for n in self.devices.nodes]
+    def _health(self, snaps: list[DriveSnapshot] | None = None) -> VehicleHealth:
+        """Health now; ``snaps`` are this tick's drive snapshots (taken now if None)."""
+        if snaps is None:
+            snaps = [self.devices.drives.snapshot(n) for n in self.devices.nodes]
         est = self.estimator.health()
         fix = self.devices.rtk.latest() if self.devices.rtk is not None else None
         quality = int(fix.gga.fix_quality) if fix is not None and fix.gga is not None else 0
@@ -252,9 +275,10 @@ class Vehicle:
         self.armed = False
         self._torque_nm = 0.0
         self._telemetry = replace(self._telemetry, armed=False, system_status=MAV_STATE_STANDBY)
-        drives = self.devices.drives
-        drives.set_input_torque(LONG_AXIS_NODE, 0.0)
-        drives.set_axis_state(LONG_AXIS_NODE, AxisState.IDLE)
+        # IDLE cuts the motor; the tick sends 0 N m every period from now on. No extra torque
+        # command here: on the simulator's lockstep clock each one is a period (it put the
+        # simulator a period ahead of the vehicle at every disarm).
+        self.devices.drives.set_axis_state(LONG_AXIS_NODE, AxisState.IDLE)
         if self._controller_stale:
             self._rebuild_controller()
 
@@ -338,14 +362,16 @@ class Vehicle:
         return self._telemetry
 
     # --- telemetry --------------------------------------------------------------------------
-    def _build_telemetry(self, health: VehicleHealth) -> Telemetry:
+    def _build_telemetry(self, health: VehicleHealth, snaps: list[DriveSnapshot]) -> Telemetry:
         est = self.estimator.estimate()
         origin = self.config.origin
         lat, lon = origin.to_lat_lon(*origin.to_north_east(est.x_m if est.health.ready else 0.0,
                                                            0.0))
         fix = self.devices.rtk.latest() if self.devices.rtk is not None else None
         gga = fix.gga if fix is not None else None
-        drive = self.devices.drives.snapshot(LONG_AXIS_NODE)
+        nodes = self.devices.nodes
+        drive = (snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes
+                 else self.devices.drives.snapshot(LONG_AXIS_NODE))
         status = MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
         if health.estimator_diverged or not all(health.drives_healthy):
             status = MAV_STATE_CRITICAL if self.armed else status

@@ -20,6 +20,14 @@ Clocks (one thread, no GIL contention; the hub runs in its own process):
   ``speedup`` caps it at that many times real time. While no step happens for
   ``idle_heartbeat_s`` (wall), every drive's Heartbeat is sent every ``idle_heartbeat_s``, so
   a client can find the drives before it commands them. Deterministic for a seed.
+  With ``free_run_after_s``, once ``free_run_after_s`` of wall time passed without a tick
+  (after the first simulated second), time goes on by itself at ``speedup`` (default 1) times
+  real time, holding the last torque, until the next tick: a client that died no longer
+  freezes the world, so the drives' watchdogs act as on the robot (counted in ``free_runs``
+  and ``free_steps``).
+
+``truth_log_path``: every step's true state (:data:`~sim_bridge.simulation.TRUTH_COLUMNS`) in
+an onboard-format ``.splog`` (:mod:`onboard.log`), for tests that need the ground truth.
 """
 
 from __future__ import annotations
@@ -37,10 +45,11 @@ from typing import Any, Literal
 import can
 
 from onboard.fileio import write_atomically
+from onboard.log import LogFormatError, LogWriter
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.emulators.pty import PtyPort
 from sim_bridge.hub_process import HubProcess, HubStartError
-from sim_bridge.simulation import SimConfig, Simulation, StepOutput
+from sim_bridge.simulation import TRUTH_COLUMNS, SimConfig, Simulation, StepOutput
 from sim_bridge.vcan import VirtualCanBus
 
 LOG = logging.getLogger(__name__)
@@ -65,6 +74,8 @@ class BridgeConfig:
     endpoints_path: Path | None = None
     duration_s: float | None = None  # stop after this much SIMULATED time
     idle_heartbeat_s: float = 0.1
+    free_run_after_s: float | None = None  # lockstep: wall silence before time goes on alone
+    truth_log_path: Path | None = None
 
     def __post_init__(self) -> None:
         if self.clock not in ("lockstep", "realtime"):
@@ -73,6 +84,8 @@ class BridgeConfig:
             raise ValueError("speedup must be > 0")
         if self.duration_s is not None and not self.duration_s > 0.0:
             raise ValueError("duration must be > 0")
+        if self.free_run_after_s is not None and not self.free_run_after_s > 0.0:
+            raise ValueError("free_run_after_s must be > 0")
 
 
 class Bridge:
@@ -89,6 +102,11 @@ class Bridge:
         self.endpoints: dict[str, Any] = {}
         self.overruns = 0
         self.idle_bursts = 0  # wall-clock heartbeat bursts sent while lockstep waited
+        self.free_runs = 0  # lockstep: times time went on without the client
+        self.free_steps = 0
+        self.truth: LogWriter | None = None
+        self._last_tick_wall = 0.0
+        self._free_next: float | None = None
         self._warned_at = -1e9
         self._stop = False
         self._wall_start = 0.0
@@ -105,6 +123,13 @@ class Bridge:
         except (HubStartError, can.CanError, OSError) as exc:
             raise BridgeError(f"cannot start the simulator: {exc}") from exc
         c, s = self.config, self.config.sim
+        if c.truth_log_path is not None:
+            try:
+                self.truth = LogWriter(c.truth_log_path, TRUTH_COLUMNS, on_full="wait",
+                                       overwrite=True, meta={"rate_hz": s.rate_hz,
+                                                             "seed": s.seed})
+            except LogFormatError as exc:
+                raise BridgeError(str(exc)) from exc
         rate: float | int = int(s.rate_hz) if float(s.rate_hz).is_integer() else s.rate_hz
         self.endpoints = {
             "can": {"interface": self.hub.interface, "channel": channel},
@@ -140,6 +165,12 @@ class Bridge:
         for port in (self.imu_port, self.rtk_port):
             if port is not None:
                 port.close()
+        if self.truth is not None:
+            truth, self.truth = self.truth, None
+            try:
+                truth.close()
+            except LogFormatError as exc:
+                LOG.error("%s", exc)
 
     def __enter__(self) -> Bridge:
         self.start()
@@ -153,7 +184,8 @@ class Bridge:
         """Counters of the run (JSON-friendly)."""
         wall = time.monotonic() - self._wall_start if self._wall_start else 0.0
         out = self.sim.summary()
-        out.update(wall_s=round(wall, 3), overruns=self.overruns, idle_bursts=self.idle_bursts)
+        out.update(wall_s=round(wall, 3), overruns=self.overruns, idle_bursts=self.idle_bursts,
+                   free_runs=self.free_runs, free_steps=self.free_steps)
         for name, port in (("imu_pty", self.imu_port), ("rtk_pty", self.rtk_port)):
             if port is not None:
                 out[name] = asdict(port.stats)
@@ -216,16 +248,29 @@ class Bridge:
         speedup = self.config.speedup
         next_heartbeat = time.monotonic()
         next_step_wall = 0.0
+        self._last_tick_wall = time.monotonic()
+        self._free_next = None
         while not self._done():
             now = time.monotonic()
-            if now >= next_heartbeat:
+            if self._free_run_due(now):
+                next_heartbeat = time.monotonic() + idle_s
+                continue
+            if now >= next_heartbeat and self._free_next is None:
                 self._send(self.sim.idle_heartbeats())
                 self.idle_bursts += 1
                 next_heartbeat = now + idle_s
                 self._poll_ptys()
-            msg = bus.recv(max(0.0, min(next_heartbeat - now, 0.1)))
+            wait = min(next_heartbeat - now, 0.1)
+            if (self.config.free_run_after_s is not None
+                    and self.sim.step_index >= self.sim.config.rate_hz):
+                wake = (self._free_next if self._free_next is not None
+                        else self._last_tick_wall + self.config.free_run_after_s)
+                wait = min(wait, wake - now)
+            msg = bus.recv(max(0.0, wait))
             if msg is None or not self._receive(msg):
                 continue
+            self._free_next = None
+            self._last_tick_wall = time.monotonic()
             if speedup is not None:
                 now = time.monotonic()
                 next_step_wall = max(next_step_wall, now)
@@ -234,6 +279,27 @@ class Bridge:
                 next_step_wall += self.sim.dt_s / speedup
             self._step()
             next_heartbeat = time.monotonic() + idle_s
+
+    def _free_run_due(self, now: float) -> bool:
+        """Lockstep with ``free_run_after_s``: take one wall-clock step if one is due."""
+        after = self.config.free_run_after_s
+        if after is None or self.sim.step_index < self.sim.config.rate_hz:
+            return False  # a client slow to start is not a dead one
+        if self._free_next is None:
+            if now - self._last_tick_wall < after:
+                return False
+            self._free_next = now
+            self.free_runs += 1
+            LOG.warning("no torque command for %.1f s (wall): time goes on without the client "
+                        "at t = %.3f s (simulated)", now - self._last_tick_wall, self.sim.time_s)
+        if now < self._free_next:
+            return False
+        if now - self._free_next > MAX_LAG_S:
+            self._free_next = now  # too slow a machine: re-anchor rather than burst
+        self._step()
+        self.free_steps += 1
+        self._free_next += self.sim.dt_s / (self.config.speedup or 1.0)
+        return True
 
     def _receive(self, msg: can.Message) -> bool:
         """Hand a bus frame to the simulation, send its answers; True if it is a lockstep tick."""
@@ -247,6 +313,8 @@ class Bridge:
 
     def _step(self) -> None:
         out: StepOutput = self.sim.step()
+        if self.truth is not None:
+            self.truth.append(self.sim.truth_row())
         assert self.imu_port is not None and self.rtk_port is not None
         for packet in out.imu:
             self.imu_port.write_message(packet)
@@ -269,8 +337,11 @@ class Bridge:
         self.rtk_port.read_input()  # a BD982 ignores what we do not emulate: just drain it
 
     def _send(self, frames: list[Frame]) -> None:
+        """Put ``frames`` on the bus in order with ONE socket write (the period's encoder
+        frames of every drive together): one hub wake-up and one client wake-up per period
+        instead of one per frame, which is what bounds the lockstep speed."""
         bus = self.bus
         assert bus is not None
-        for f in frames:
-            bus.send(can.Message(arbitration_id=f.arbitration_id, data=f.data,
-                                 is_extended_id=False), timeout=1.0)
+        if frames:
+            bus.send_batch([can.Message(arbitration_id=f.arbitration_id, data=f.data,
+                                        is_extended_id=False) for f in frames], timeout=1.0)

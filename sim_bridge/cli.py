@@ -14,6 +14,8 @@ from collections.abc import Iterator, Sequence
 from typing import cast
 
 from sim_bridge.serve import add_serve_parser
+from sim_bridge.study_cli import add_study_parsers
+from sim_bridge.tuning.cli import add_tune_parser
 
 
 class _ControllerNames:
@@ -142,6 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     exp.set_defaults(handler=_experiment)
     add_serve_parser(sub)
+    add_tune_parser(sub, _ControllerNames())
+    add_study_parsers(sub)
     return parser
 
 

@@ -15,7 +15,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ground.analysis.metrics import EXPERIMENTS, Band, Trace, indicators, reach_time_s
+from ground.analysis.metrics import (
+    EXPERIMENTS,
+    Band,
+    Experiment,
+    Trace,
+    indicators,
+    reach_time_s,
+)
 from onboard.control.base import Controller
 from onboard.model import NominalModel
 from onboard.msgs import Reference
@@ -51,6 +58,37 @@ class DeskSetup:
     """"ideal" (true state) or "noisy" (emulated devices + the onboard estimator)."""
     seed: int = 0
     """Seeds the emulated sensors' noise (noisy sensing only)."""
+    speed_m_s: float | None = None
+    """None: the paper's experiment ``experiment``; else ``x_d = speed_m_s t`` over the same
+    20 s (see :func:`experiment_at_speed`)."""
+
+
+PAPER_D1_X_M = 45.0
+"""Where the paper's first disturbance (D1) starts: stage 1 of a speed sweep ends there."""
+LONGEST_STAGE1_S = 12.0
+"""The paper's longest stage 1 (experiment 2)."""
+
+
+def experiment_at_speed(speed_m_s: float) -> Experiment:
+    """The desk experiment at reference speed ``speed_m_s`` (m/s, > 0).
+
+    A paper speed (3, 3.5, 4 m/s) gives the paper's experiment. Any other speed gives experiment
+    number 0 whose stage 1 ends when the reference reaches D1 (45 m / v, as experiment 3's
+    11.25 s), but no later than 12 s (experiment 2's value): 12 s below 3.75 m/s, 9 s at
+    5 m/s, 5.6 s at 8 m/s."""
+    if not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
+        raise ValueError(f"the reference speed must be > 0 m/s, got {speed_m_s}")
+    for exp in EXPERIMENTS.values():
+        if math.isclose(exp.speed_mps, speed_m_s):
+            return exp
+    return Experiment(0, float(speed_m_s), min(LONGEST_STAGE1_S, PAPER_D1_X_M / speed_m_s))
+
+
+def desk_experiment(setup: DeskSetup) -> Experiment:
+    """The experiment ``setup`` runs: the paper's ``setup.experiment`` or one at a speed."""
+    if setup.speed_m_s is None:
+        return EXPERIMENTS[setup.experiment]
+    return experiment_at_speed(setup.speed_m_s)
 
 
 def make_rig(setup: DeskSetup, course: Course) -> Rig:
@@ -67,13 +105,14 @@ def make_rig(setup: DeskSetup, course: Course) -> Rig:
 
 
 def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> DeskRun:
-    """Run experiment ``setup.experiment`` (``x_d = v t`` from rest) and compute its indicators.
+    """Run experiment ``setup.experiment`` (``x_d = v t`` from rest; ``setup.speed_m_s`` for
+    another speed) and compute its indicators.
 
     The pendulum reference for the indicators is the nominal balance angle at the reference speed
     (corrected eq. 13 with drag), the same for every controller. A robot whose pendulum passes
     150 deg is declared lost and the run stops there (reported as not converged)."""
     setup = setup or DeskSetup()
-    exp = EXPERIMENTS[setup.experiment]
+    exp = desk_experiment(setup)
     course = Course.named(setup.course, setup.height_scale)
     rig = make_rig(setup, course)
     controller.reset()

@@ -32,10 +32,15 @@ All times are SIMULATED seconds. File format (every table optional, unknown keys
     node = 0
     at_s = 6.0
 
+    [[drive.encoder_dropout]]  # drive sends no Get_Encoder_Estimates (heartbeats go on)
+    node = 0
+    start_s = 7.0
+    end_s = 8.0
+
 Flags add to the file's lists (``--imu-dropout 5:5.5``, ``--rtk-dropout S:E``,
 ``--rtk-outage S:E``, ``--rtk-fix S:E:Q``, ``--rtk-jump AT:FORWARD_M[:DURATION_S]``,
-``--drive-reset NODE@AT``) and override its drop rates (``--can-drop-rate P`` sets both
-directions, ``--can-rx-drop-rate``, ``--can-tx-drop-rate``).
+``--drive-reset NODE@AT``, ``--encoder-dropout NODE@START:END``) and override its drop rates
+(``--can-drop-rate P`` sets both directions, ``--can-rx-drop-rate``, ``--can-tx-drop-rate``).
 """
 
 from __future__ import annotations
@@ -67,6 +72,23 @@ class DriveReset:
 
 
 @dataclass(frozen=True, slots=True)
+class EncoderDropout:
+    """Drive ``node`` sends no encoder estimates for ``start_s <= t < end_s``."""
+
+    node: int
+    start_s: float
+    end_s: float
+
+    def __post_init__(self) -> None:
+        Window(self.start_s, self.end_s)  # validates the span
+        if not 0 <= self.node <= 63:
+            raise ValueError("encoder dropout needs node 0..63")
+
+    def __contains__(self, time_s: object) -> bool:
+        return isinstance(time_s, int | float) and self.start_s <= time_s < self.end_s
+
+
+@dataclass(frozen=True, slots=True)
 class FaultConfig:
     """Every fault to inject in one run."""
 
@@ -78,6 +100,7 @@ class FaultConfig:
     rtk_fixes: tuple[FixWindow, ...] = ()
     rtk_jumps: tuple[Jump, ...] = ()
     drive_resets: tuple[DriveReset, ...] = ()
+    encoder_dropouts: tuple[EncoderDropout, ...] = ()
 
     def __post_init__(self) -> None:
         for rate in (self.can_rx_drop_rate, self.can_tx_drop_rate):
@@ -97,6 +120,7 @@ class FaultConfig:
             rtk_fixes=self.rtk_fixes + other.rtk_fixes,
             rtk_jumps=self.rtk_jumps + other.rtk_jumps,
             drive_resets=self.drive_resets + other.drive_resets,
+            encoder_dropouts=self.encoder_dropouts + other.encoder_dropouts,
         )
 
     def summary(self) -> dict[str, Any]:
@@ -116,7 +140,10 @@ _TABLES: dict[str, dict[str, tuple[str, type, set[str]]]] = {
         "fix": ("rtk_fixes", FixWindow, {"start_s", "end_s", "quality"}),
         "jump": ("rtk_jumps", Jump, {"at_s", "forward_m", "left_m", "up_m", "duration_s"}),
     },
-    "drive": {"reset": ("drive_resets", DriveReset, {"node", "at_s"})},
+    "drive": {
+        "reset": ("drive_resets", DriveReset, {"node", "at_s"}),
+        "encoder_dropout": ("encoder_dropouts", EncoderDropout, {"node", "start_s", "end_s"}),
+    },
 }
 
 
@@ -180,7 +207,8 @@ def _floats(text: str, n_min: int, n_max: int, what: str) -> list[float]:
 
 def faults_from_flags(imu_dropouts: list[str], rtk_dropouts: list[str], rtk_outages: list[str],
                       rtk_fixes: list[str], rtk_jumps: list[str],
-                      drive_resets: list[str]) -> FaultConfig:
+                      drive_resets: list[str],
+                      encoder_dropouts: list[str] | None = None) -> FaultConfig:
     """The events given as command-line strings; raise :class:`FaultConfigError`."""
     try:
         resets = []
@@ -189,6 +217,13 @@ def faults_from_flags(imu_dropouts: list[str], rtk_dropouts: list[str], rtk_outa
             if not sep or not node.strip().isdigit():
                 raise FaultConfigError(f"--drive-reset expects NODE@AT_S, got {text!r}")
             resets.append(DriveReset(int(node), _floats(at, 1, 1, "--drive-reset")[0]))
+        encoders = []
+        for text in encoder_dropouts or []:
+            node, sep, span = text.partition("@")
+            if not sep or not node.strip().isdigit():
+                raise FaultConfigError(f"--encoder-dropout expects NODE@START:END, got {text!r}")
+            start, end = _floats(span, 2, 2, "--encoder-dropout")
+            encoders.append(EncoderDropout(int(node), start, end))
         fixes = []
         for text in rtk_fixes:
             s, e, q = _floats(text, 3, 3, "--rtk-fix")
@@ -204,6 +239,7 @@ def faults_from_flags(imu_dropouts: list[str], rtk_dropouts: list[str], rtk_outa
             rtk_dropouts=tuple(Window(*_floats(t, 2, 2, "--rtk-dropout")) for t in rtk_dropouts),
             rtk_outages=tuple(Window(*_floats(t, 2, 2, "--rtk-outage")) for t in rtk_outages),
             rtk_fixes=tuple(fixes), rtk_jumps=tuple(jumps), drive_resets=tuple(resets),
+            encoder_dropouts=tuple(encoders),
         )
     except FaultConfigError:
         raise

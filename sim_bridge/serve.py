@@ -1,12 +1,17 @@
 """``spherepilot-sim serve``: run the plant and the emulated devices until stopped.
 
 ``serve [--lockstep | --realtime] [--speedup X] [--rate-hz N] [--course {paper,flat}]
-[--seed N] [--endpoints FILE] [--faults FILE] [fault flags] [--duration S]``
+[--seed N] [--endpoints FILE] [--faults FILE] [fault flags] [--duration S]
+[--free-run-after S] [--truth-log FILE]``
 
 Default clock: lockstep (what the demo and the tests use: deterministic, as fast as the client
 commands). When ready, the endpoints JSON is written atomically to FILE (if given) and printed
 as one line on stdout; logs go to stderr. SIGINT/SIGTERM stop it cleanly (exit 0), so does
 ``--duration`` (simulated seconds). Exit 1 when the service fails, 2 on bad usage.
+``--free-run-after S``: in lockstep, once the client (after its first simulated second) has
+gone S wall seconds without a torque command, time goes on by itself (as for a robot whose
+computer died: the drives' watchdogs then act). ``--truth-log FILE``: the plant's true state
+every step as a ``.splog``.
 Fault flags and the fault file: :mod:`sim_bridge.faults`.
 """
 
@@ -65,6 +70,11 @@ def add_serve_parser(sub: Any) -> None:
                    help="write the endpoints JSON here (atomically)")
     p.add_argument("--duration", type=_positive, metavar="S",
                    help="stop after S simulated seconds")
+    p.add_argument("--free-run-after", type=_positive, metavar="S",
+                   help="lockstep: advance on the wall clock (holding the last torque) after "
+                        "S wall seconds without a torque command")
+    p.add_argument("--truth-log", type=Path, metavar="FILE",
+                   help="write the true plant and drive-0 state every step (.splog)")
     p.add_argument("--log-level", default="INFO",
                    choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     f = p.add_argument_group("fault injection (simulated seconds; see sim_bridge.faults)")
@@ -82,6 +92,7 @@ def add_serve_parser(sub: Any) -> None:
         ("--rtk-fix", "START:END:Q", "force fix quality Q (5 float, 1 single, 0 none)"),
         ("--rtk-jump", "AT:FORWARD_M[:DURATION_S]", "RTK position offset from AT"),
         ("--drive-reset", "NODE@AT", "reboot drive NODE at AT"),
+        ("--encoder-dropout", "NODE@START:END", "drive NODE sends no encoder estimates"),
     ):
         f.add_argument(flag, action="append", default=[], metavar=meta, help=f"{text} "
                        "(repeatable)")
@@ -91,7 +102,8 @@ def faults_from_args(args: argparse.Namespace) -> FaultConfig:
     """The fault file plus the flags (raise FaultConfigError)."""
     base = load_faults(args.faults) if args.faults else FaultConfig()
     flags = faults_from_flags(args.imu_dropout, args.rtk_dropout, args.rtk_outage,
-                              args.rtk_fix, args.rtk_jump, args.drive_reset)
+                              args.rtk_fix, args.rtk_jump, args.drive_reset,
+                              args.encoder_dropout)
     rx = args.can_rx_drop_rate if args.can_rx_drop_rate is not None else args.can_drop_rate
     tx = args.can_tx_drop_rate if args.can_tx_drop_rate is not None else args.can_drop_rate
     return base.plus(flags, rx_rate=rx, tx_rate=tx)
@@ -111,7 +123,8 @@ def serve(args: argparse.Namespace) -> int:
         return 2
     sim = SimConfig(rate_hz=args.rate_hz, course=args.course, seed=args.seed, faults=faults)
     config = BridgeConfig(sim=sim, clock=args.clock, speedup=args.speedup,
-                          endpoints_path=args.endpoints, duration_s=args.duration)
+                          endpoints_path=args.endpoints, duration_s=args.duration,
+                          free_run_after_s=args.free_run_after, truth_log_path=args.truth_log)
     bridge = Bridge(config)
 
     def on_signal(signum: int, frame: FrameType | None) -> None:

@@ -27,6 +27,13 @@ _EPS_S = 1e-9
 LONG_AXIS_NODE = 0
 SHORT_AXIS_NODE = 1
 COURSES = ("paper", "flat")
+TRUTH_COLUMNS = (
+    ("t_s", "s"), ("x_m", "m"), ("xd_m_s", "m/s"), ("phi_rad", "rad"), ("phid_rad_s", "rad/s"),
+    ("motor_torque_nm", "N.m"), ("drive_torque_nm", "N.m"), ("axis_state", ""),
+    ("torque_commands", ""), ("watchdog_trips", ""),
+)
+"""Columns of :meth:`Simulation.truth_row` (motor torque: applied during the step; drive
+torque, axis state and counters: drive 0 after it)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,6 +86,7 @@ class SimStats:
     tx_dropped: int = 0
     unrouted: int = 0  # frames for a node id nobody emulates
     resets_done: int = 0
+    encoder_silenced: int = 0  # encoder estimates withheld by an encoder dropout
 
 
 class Simulation:
@@ -108,6 +116,8 @@ class Simulation:
             jumps=config.rtk.jumps + f.rtk_jumps), rtk_rng)
         self._can_rng = can_rng
         self._resets = sorted(f.drive_resets, key=lambda r: r.at_s)
+        self._encoder_dropouts = f.encoder_dropouts
+        self._encoder_cmd = int(oc.CmdId.GET_ENCODER_ESTIMATES)
         self._torque_id = oc.make_id(LONG_AXIS_NODE, oc.CmdId.SET_INPUT_TORQUE)
 
     @property
@@ -165,7 +175,23 @@ class Simulation:
         not subject to frame drops, so they cannot perturb the seeded fault sequence)."""
         return [d.heartbeat_frame() for _n, d in sorted(self.drives.items()) if not d.rebooting]
 
+    def truth_row(self) -> list[float]:
+        """The true state now, in :data:`TRUTH_COLUMNS` order."""
+        s, d = self.state, self.drives[LONG_AXIS_NODE]
+        return [self.time_s, s.x_m, s.xd_m_s, s.phi_rad, s.phid_rad_s, s.motor_torque_nm,
+                d.torque_nm, float(d.axis_state), float(d.stats.torque_commands),
+                float(d.stats.watchdog_trips)]
+
+    def _silenced(self, frame: Frame) -> bool:
+        node, cmd = oc.split_id(frame.arbitration_id)
+        return cmd == self._encoder_cmd and any(
+            d.node == node and self.time_s in d for d in self._encoder_dropouts)
+
     def _transmit(self, frames: list[Frame]) -> list[Frame]:
+        if self._encoder_dropouts and frames:
+            kept = [f for f in frames if not self._silenced(f)]
+            self.stats.encoder_silenced += len(frames) - len(kept)
+            frames = kept
         rate = self.config.faults.can_tx_drop_rate
         if rate > 0.0 and frames:
             kept = [f for f in frames if self._can_rng.random() >= rate]

@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
-from onboard.control.base import Diagnostics, clamp, sat
+from onboard.control.base import Diagnostics, sat
 from onboard.control.faihsmc_surfaces import Affine, SurfaceChain, make_surface_chain
 from onboard.model import BYQ_GS, NominalModel, RobotParams
 from onboard.msgs import PlanarState, Reference
@@ -178,44 +178,33 @@ class FaiHsmc:
         if reference.xd_m_s != self._phi_d_cache[0]:
             self._phi_d_cache = (reference.xd_m_s, self.balance_angle_rad(reference.xd_m_s))
         phi_d = self._phi_d_cache[1]
-        errors = (
-            (reference.x_m - state.x_m, reference.xd_m_s - state.xd_m_s, reference.xdd_m_s2),
-            (phi_d - state.phi_rad, -state.phid_rad_s, 0.0),
-        )
-        dyn = self.model.dynamics(state.xd_m_s, state.phi_rad, state.phid_rad_s)
-        f = (dyn.f1_m_s2, dyn.f2_rad_s2)
-        gain = (dyn.g1_m_s2_per_nm, dyn.g2_rad_s2_per_nm)
+        e_x, e_phi = reference.x_m - state.x_m, phi_d - state.phi_rad
+        ed_x, ed_phi = reference.xd_m_s - state.xd_m_s, -state.phid_rad_s
+        errors = ((e_x, ed_x, reference.xdd_m_s2), (e_phi, ed_phi, 0.0))
+        f1, f2, g1, g2 = self.model.dynamics_tuple(state.xd_m_s, state.phi_rad, state.phid_rad_s)
+        gain = (g1, g2)
         # e''(u) = qdd_d - f - g u, affine in u
-        edd = [(errors[i][2] - f[i], -gain[i]) for i in range(2)]
-        chains = self._ensure_chains(dt_s, errors, edd)
+        edd: list[Affine] = [(reference.xdd_m_s2 - f1, -g1), (0.0 - f2, -g2)]
+        chains = self._chains
+        if chains is None or dt_s != self._dt_s:
+            chains = self._ensure_chains(dt_s, errors, edd)
         if v.torque_solve == "previous":
             edd_ops = [(a + b * self._u_prev, 0.0) for a, b in edd]
         else:
             edd_ops = edd
-        surf = [
-            chains[i].evaluate(errors[i][0], errors[i][1], edd[i], edd_ops[i]) for i in range(2)
-        ]
-        c = (g.c1, g.c2)
+        surf = (
+            chains[0].evaluate(e_x, ed_x, edd[0], edd_ops[0]),
+            chains[1].evaluate(e_phi, ed_phi, edd[1], edd_ops[1]),
+        )
+        c1, c2 = g.c1, g.c2
         ck2 = (2.0 * g.c1 * g.k1, 2.0 * g.c2 * g.k2)
-        s_lin: Affine = (
-            c[0] * surf[0].s_dot[0] + c[1] * surf[1].s_dot[0],
-            c[0] * surf[0].s_dot[1] + c[1] * surf[1].s_dot[1],
-        )
-        sdot_lin: Affine = (
-            c[0] * surf[0].s_ddot[0] + c[1] * surf[1].s_ddot[0],
-            c[0] * surf[0].s_ddot[1] + c[1] * surf[1].s_ddot[1],
-        )
-        law = _ReachingLaw(
-            sdot_lin,
-            s_lin,
-            (surf[0].s_dot, surf[1].s_dot),
-            (ck2[0] * self._mu[0], ck2[1] * self._mu[1]),
-            ck2[0] * self._eta[0] * surf[0].s + ck2[1] * self._eta[1] * surf[1].s,
-            g.eps1,
-            g.eps2,
-            smooth=v.switching == "smooth",
-            boundary=g.sat_boundary,
-        )
+        s1, sd1, sdd1 = surf[0]
+        s2, sd2, sdd2 = surf[1]
+        s_lin: Affine = (c1 * sd1[0] + c2 * sd2[0], c1 * sd1[1] + c2 * sd2[1])
+        sdot_lin: Affine = (c1 * sdd1[0] + c2 * sdd2[0], c1 * sdd1[1] + c2 * sdd2[1])
+        weights = (ck2[0] * self._mu[0], ck2[1] * self._mu[1])
+        constant = ck2[0] * self._eta[0] * s1 + ck2[1] * self._eta[1] * s2
+        smooth = v.switching == "smooth"
 
         feedforward_nm = 0.0
         if v.feedforward == "printed":
@@ -224,26 +213,35 @@ class FaiHsmc:
             )
         limit = self.torque_limit_nm
         # u = tau + tau_fc: the law's bracket for u is the torque limit shifted by tau_fc
-        u_raw = _solve(law, -limit - feedforward_nm, limit - feedforward_nm, self._u_prev)
-        tau_nm = clamp(u_raw + feedforward_nm, -limit, limit)
-        saturated = abs(u_raw + feedforward_nm) >= limit
+        low, high = -limit - feedforward_nm, limit - feedforward_nm
+        u_raw = None
+        if smooth:  # _solve's Newton phase with _ReachingLaw inline (same operations)
+            u_raw = _newton_smooth(sdot_lin, s_lin, sd1, sd2, weights, constant, g.eps1,
+                                   g.eps2, 1.0 / g.sat_boundary, low, high, self._u_prev)
+        if u_raw is None:  # Newton left the bracket or stalled: the full safeguarded solve
+            law = _ReachingLaw(sdot_lin, s_lin, (sd1, sd2), weights, constant, g.eps1, g.eps2,
+                               smooth=smooth, boundary=g.sat_boundary)
+            u_raw = _solve(law, low, high, self._u_prev)
+        u_ff = u_raw + feedforward_nm
+        tau_nm = -limit if u_ff < -limit else limit if u_ff > limit else u_ff  # clamp() inline
+        saturated = abs(u_ff) >= limit
         u_applied = tau_nm - feedforward_nm
-        for i in range(2):
-            # the operators' history holds the e'' they were fed (of the applied torque, or of
-            # the previous one in the printed reading)
-            edd_applied = edd_ops[i][0] + edd_ops[i][1] * u_applied
-            chains[i].commit(errors[i][0], edd_applied, integrate=not saturated)
+        # the operators' history holds the e'' they were fed (of the applied torque, or of the
+        # previous one in the printed reading)
+        (o00, o01), (o10, o11) = edd_ops
+        chains[0].commit(e_x, o00 + o01 * u_applied, integrate=not saturated)
+        chains[1].commit(e_phi, o10 + o11 * u_applied, integrate=not saturated)
         s_value = s_lin[0] + s_lin[1] * u_applied
-        sdot_i = [surf[i].s_dot[0] + surf[i].s_dot[1] * u_applied for i in range(2)]
+        sdot_i = [sd1[0] + sd1[1] * u_applied, sd2[0] + sd2[1] * u_applied]
         if not saturated:
-            self._adapt(s_value, [surf[i].s for i in range(2)], sdot_i, dt_s)
+            self._adapt(s_value, [s1, s2], sdot_i, dt_s)
         self._u_prev = u_applied
         self._tau_prev_nm = tau_nm
         den = ck2[0] * gain[0] + ck2[1] * gain[1]
         return tau_nm, {
             "S": s_value,
-            "S1": surf[0].s,
-            "S2": surf[1].s,
+            "S1": s1,
+            "S2": s2,
             "Sd1": sdot_i[0],
             "Sd2": sdot_i[1],
             "mu1": self._mu[0],
@@ -255,8 +253,8 @@ class FaiHsmc:
             "ff_nm": feedforward_nm,
             "sat": 1.0 if saturated else 0.0,
             "phi_d": phi_d,
-            "e_x": errors[0][0],
-            "e_phi": errors[1][0],
+            "e_x": e_x,
+            "e_phi": e_phi,
         }
 
     # --- internals --------------------------------------------------------------------------
@@ -284,17 +282,26 @@ class FaiHsmc:
         if mode == "off":
             return
         rho, kappa = (g.rho1, g.rho2), (g.kappa1, g.kappa2)
+        smooth, boundary = self.config.variant.switching == "smooth", g.sat_boundary
         for i in range(2):
             if mode == "lyapunov":
-                mu_rate = rho[i] * s * self._sat(sdot_i[i])
+                if smooth:  # sat() inline: clamp(v / boundary, -1, 1)
+                    y = sdot_i[i] / boundary
+                    sat_i = -1.0 if y < -1.0 else 1.0 if y > 1.0 else y
+                else:
+                    sat_i = self._sat(sdot_i[i])
+                mu_rate = rho[i] * s * sat_i
                 eta_rate = kappa[i] * s * s_i[i]
                 low_mu, low_eta = 0.0, 0.0
             else:
                 mu_rate = rho[i] * s_i[i] * _sign(sdot_i[i])
                 eta_rate = kappa[i] * s_i[i]
                 low_mu, low_eta = -g.mu_max, -g.eta_max
-            self._mu[i] = clamp(self._mu[i] + mu_rate * dt_s, low_mu, g.mu_max)
-            self._eta[i] = clamp(self._eta[i] + eta_rate * dt_s, low_eta, g.eta_max)
+            mu = self._mu[i] + mu_rate * dt_s  # clamp() inline
+            eta = self._eta[i] + eta_rate * dt_s
+            high_mu, high_eta = g.mu_max, g.eta_max
+            self._mu[i] = low_mu if mu < low_mu else high_mu if mu > high_mu else mu
+            self._eta[i] = low_eta if eta < low_eta else high_eta if eta > high_eta else eta
 
 
 class _ReachingLaw:
@@ -334,20 +341,72 @@ class _ReachingLaw:
             slope += self._e2 * (1.0 - t * t) * s1
         else:
             r += self._e2 * _sign(s)
-        for (d0, d1), w in zip(self._d, self._w, strict=True):
+        smooth, inv_b = self._smooth, self._inv_b
+        (d00, d01), (d10, d11) = self._d
+        for d0, d1, w in ((d00, d01, self._w[0]), (d10, d11, self._w[1])):
             if w == 0.0:
                 continue
             x = d0 + d1 * u
-            if self._smooth:
-                y = x * self._inv_b
+            if smooth:
+                y = x * inv_b
                 if -1.0 < y < 1.0:
                     r += w * y
-                    slope += w * d1 * self._inv_b
+                    slope += w * d1 * inv_b
                 else:
                     r += w if y > 0.0 else -w
             else:
                 r += w * _sign(x)
         return r, slope
+
+
+def _newton_smooth(
+    sdot_lin: Affine, s_lin: Affine, sd1: Affine, sd2: Affine, weights: tuple[float, float],
+    constant: float, eps1: float, eps2: float, inv_b: float, low: float, high: float,
+    guess: float,
+) -> float | None:
+    """The Newton phase of :func:`_solve` on the smooth :class:`_ReachingLaw`, inlined (the hot
+    path of every step): the same operations in the same order, so the same root; None where
+    :func:`_solve` would go on to its bracketing phase (call it then: it repeats this exactly
+    and continues)."""
+    a0, a1 = sdot_lin
+    s0, s1 = s_lin
+    d00, d01 = sd1
+    d10, d11 = sd2
+    w0, w1 = weights
+    tanh = math.tanh
+    slope0 = a1 + eps1 * s1
+    u = min(max(guess, low), high)
+    for _ in range(_NEWTON_ITERATIONS):
+        s = s0 + s1 * u
+        r = a0 + a1 * u + eps1 * s + constant
+        t = tanh(s)
+        r += eps2 * t
+        slope = slope0 + eps2 * (1.0 - t * t) * s1
+        if w0 != 0.0:
+            y = (d00 + d01 * u) * inv_b
+            if -1.0 < y < 1.0:
+                r += w0 * y
+                slope += w0 * d01 * inv_b
+            else:
+                r += w0 if y > 0.0 else -w0
+        if w1 != 0.0:
+            y = (d10 + d11 * u) * inv_b
+            if -1.0 < y < 1.0:
+                r += w1 * y
+                slope += w1 * d11 * inv_b
+            else:
+                r += w1 if y > 0.0 else -w1
+        if r == 0.0:
+            return u
+        if slope == 0.0:
+            return None
+        u_next = u - r / slope
+        if not low <= u_next <= high:
+            return None
+        if abs(u_next - u) < _SOLVE_TOL_NM:
+            return u_next
+        u = u_next
+    return None
 
 
 def _solve(

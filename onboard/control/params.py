@@ -217,6 +217,39 @@ def settings_from_params(store: ParamStore, controller_name: str) -> dict[str, A
     return settings
 
 
+def params_from_settings(
+    controller: str, settings: Mapping[str, Any], preset: str = "default"
+) -> dict[str, float]:
+    """The parameter values (``CTL_TYPE`` included) for ``make_controller(controller,
+    preset=preset, settings=settings)``: the inverse of :func:`settings_from_params` (a gains
+    file -> a parameter file). ConfigError names a setting that has no parameter (e.g. an
+    Oustaloup ``band_rad_s``) or a variant value no parameter value selects."""
+    prefix = PREFIXES[_known(controller)]
+    values = preset_params(controller, preset)
+    gains = {r.field: r for r in _GAIN_ROWS[controller]}
+    enums = {e.field: e for e in _FAI_ENUMS} if controller == "fai-hsmc" else {}
+    for key, value in settings.items():
+        if key in gains:
+            values[prefix + gains[key].suffix] = float(value)
+        elif key in enums:
+            row = enums[key]
+            if value not in row.choices or value is None:
+                raise ConfigError(f"{controller} {key} = {value!r} has no {prefix}{row.suffix}")
+            values[prefix + row.suffix] = float(row.choices.index(value))
+        elif key != _FAI_VARIANT_OPTIONS_FIELD or not enums:
+            raise ConfigError(f"{controller} setting {key!r} has no onboard parameter")
+    if enums and _FAI_VARIANT_OPTIONS_FIELD in settings:
+        method = settings.get("fractional", faihsmc.PRESETS[preset].variant.fractional)
+        rows = {o.option: o for o in _FAI_OPTIONS if o.method == method}
+        for option, value in settings[_FAI_VARIANT_OPTIONS_FIELD]:
+            if option not in rows:
+                raise ConfigError(
+                    f"the {method} operator option {option!r} has no onboard parameter"
+                )
+            values[prefix + rows[option].suffix] = float(value)
+    return values
+
+
 def make_controller_from_params(
     store: ParamStore, *, params: RobotParams = BYQ_GS
 ) -> Controller:

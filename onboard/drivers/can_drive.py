@@ -271,6 +271,35 @@ class CanDriveClient:
                 return None
             return self._snapshot(node, self._time())
 
+    def encoder_frames(self, node_id: int) -> int:
+        """How many encoder estimates node ``node_id`` has sent (cheap: no snapshot)."""
+        with self._cond:
+            return self._node(node_id).encoder_frames
+
+    def wait_for_encoder_count(self, node_id: int, timeout_s: float, after_frames: int) -> int:
+        """As :meth:`wait_for_encoder` without building a snapshot (the lockstep clock's wait,
+        every tick): the node's encoder frame count once it exceeds ``after_frames``, else
+        (timeout, closed) ``after_frames`` or less."""
+        with self._cond:
+            node = self._node(node_id)
+            if node.encoder_frames <= after_frames and not self._closed:
+                self._cond.wait_for(
+                    lambda: node.encoder_frames > after_frames or self._closed, timeout_s)
+            return node.encoder_frames
+
+    def wait_for_any_encoder(self, after_frames: dict[int, int], timeout_s: float) -> bool:
+        """Block until any node ``n`` of ``after_frames`` has received more than
+        ``after_frames[n]`` encoder estimates; False on timeout (real time) or close."""
+        with self._cond:
+            nodes = [(self._node(n), count) for n, count in after_frames.items()]
+
+            def arrived() -> bool:
+                return any(node.encoder_frames > count for node, count in nodes)
+
+            if not arrived() and not self._closed:
+                self._cond.wait_for(lambda: arrived() or self._closed, timeout_s)
+            return arrived()
+
     def _node(self, node_id: int) -> _Node:
         node = self._nodes.get(node_id)
         if node is None:

@@ -45,7 +45,7 @@ from .estimate import (
     SensorStats,
 )
 from .gating import InnovationMonitor
-from .measurements import Measurement, inv_small, measurement_models, valid
+from .measurements import Measurement, make_inv_small, measurement_models, valid
 from .params import EstimatorParams
 from .process import ProcessModel
 from .resets import RtkSupervisor
@@ -65,7 +65,9 @@ class PlanarEstimator:
         p = self.params = params or EstimatorParams()
         self._process = ProcessModel(p)
         self._kf = KalmanFilter(dim_x=STATE_DIM, dim_z=2)
-        self._kf.inv = inv_small
+        self._kf.inv = make_inv_small()
+        self._fp = np.empty((STATE_DIM, STATE_DIM))  # F P, reused by every prediction
+        self._x_col = np.zeros((STATE_DIM, 1))  # the predicted mean as filterpy's column
         self._history = StateHistory(p.history_samples, STATE_DIM)
         self._models = measurement_models(p)
         self._radius_m = p.robot.radius_m
@@ -75,6 +77,7 @@ class PlanarEstimator:
     def reset(self) -> None:
         """Forget everything; wait for the first IMU and RTK samples to initialise."""
         p = self.params
+        self._cached: Estimate | None = None
         self._t: float | None = None
         self._tau = 0.0
         self._initialised = False
@@ -111,6 +114,7 @@ class PlanarEstimator:
         written last tick), clamped to the motor's limit. A NaN torque is replaced by the last
         valid one; a non-finite or backward time is skipped; both are counted."""
         t_s, torque_nm = float(t_s), float(torque_nm)  # numpy scalars would slow all below
+        self._cached = None
         p = self.params
         if not math.isfinite(torque_nm):
             self._invalid_inputs += 1
@@ -137,10 +141,18 @@ class PlanarEstimator:
         h = dt / n
         kf, proc = self._kf, self._process
         xs, xdot = self._xs, self._xdot
+        F, FT, Q, FP, dot = proc.F, proc.FT, proc.Q, self._fp, np.dot
+        P = kf.P
         for _ in range(n):
             xs, xdot = proc.step(xs, torque_nm, h)
-            kf.predict(F=proc.F, Q=proc.Q)  # P = F P F' + Q; the mean is the model's
-        kf.x = kf.x_prior = np.array(xs).reshape(STATE_DIM, 1)
+            # P = F P F' + Q, as filterpy's predict computes it (same products in the same
+            # order: bit-identical) without its per-call checks, the discarded F x and copies
+            P = dot(dot(F, P, out=FP), FT)
+            P += Q
+        x = self._x_col
+        x[:, 0] = xs  # the mean is the model's
+        kf.x = kf.x_prior = x
+        kf.P = kf.P_prior = P
         self._xs, self._xdot, self._t = xs, xdot, t_s
         self._predicts += 1
         if self._predicts % _SYMMETRISE_EVERY == 0:
@@ -152,6 +164,7 @@ class PlanarEstimator:
     ) -> Fusion:
         """Fuse the drive encoder: relative angle ``theta + phi`` (multi-turn, rad, mounting
         sign and offset included) and optionally its rate (rad/s)."""
+        self._cached = None
         mon = self._mon["encoder"]
         t_m, angle = float(measured_at_s), float(angle_rad)
         rate = None if rate_rad_s is None else float(rate_rad_s)
@@ -183,6 +196,7 @@ class PlanarEstimator:
         self, measured_at_s: float, pitch_rad: float, rate_rad_s: float | None = None
     ) -> Fusion:
         """Fuse IMU pitch (= ``phi``, rad) and optionally the pitch rate (= ``phid``, rad/s)."""
+        self._cached = None
         mon = self._mon["imu"]
         t_m, pitch = float(measured_at_s), float(pitch_rad)
         rate = None if rate_rad_s is None else float(rate_rad_s)
@@ -208,6 +222,7 @@ class PlanarEstimator:
 
         Returns the position's result (``RESET`` for a reacquisition or a declared jump); the
         speed is gated and counted on its own (``stats()["rtk_speed"]``)."""
+        self._cached = None
         p = self.params
         mon = self._mon["rtk"]
         t_m, x, sigma = float(measured_at_s), float(x_m), float(sigma_m)
@@ -240,7 +255,17 @@ class PlanarEstimator:
 
     # --- outputs -----------------------------------------------------------------------------
     def estimate(self) -> Estimate:
-        """The current estimate (NaN values and infinite sigmas before initialisation)."""
+        """The current estimate (NaN values and infinite sigmas before initialisation).
+
+        Computed once per filter change: every ``predict``/``update_*``/``reset`` invalidates
+        it, so the loop, the log and telemetry asking again in one tick cost nothing."""
+        cached = self._cached
+        if cached is not None:
+            return cached
+        self._cached = cached = self._compute_estimate()
+        return cached
+
+    def _compute_estimate(self) -> Estimate:
         variances = self._kf.P.diagonal().tolist()
         health = self._health(variances)
         t = math.nan if self._t is None else self._t
@@ -253,7 +278,7 @@ class PlanarEstimator:
 
     def health(self) -> EstimatorHealth:
         """Flags and counters now (see :class:`EstimatorHealth`)."""
-        return self._health(self._kf.P.diagonal().tolist())
+        return self.estimate().health
 
     def stats(self) -> dict[str, SensorStats]:
         """Per-stream counters and NIS statistics: encoder, imu, rtk (position), rtk_speed."""
@@ -340,14 +365,16 @@ class PlanarEstimator:
             zs.append(zi)
         kf = self._kf
         x0, P0 = kf.x, kf.P  # filterpy rebinds x and P: keeping them is the rollback
-        R = model.R if R is None else R
+        # R through the filter's attribute: update(z, None, H) takes self.R without the
+        # np.isscalar(R) test an explicit R costs (same arithmetic)
+        kf.R = model.R if R is None else R
         dof = len(zs)
         if dof == 1:
-            kf.update(zs[0], R, model.H)
+            kf.update(zs[0], None, model.H)
             y = float(kf.y[0, 0])
             nis = y * y * float(kf.SI[0, 0])
         else:
-            kf.update(np.array(zs).reshape(dof, 1), R, model.H)
+            kf.update(np.array(zs).reshape(dof, 1), None, model.H)
             y0, y1 = kf.y[:, 0].tolist()
             (a, b), (c, d) = kf.SI.tolist()
             nis = y0 * (a * y0 + b * y1) + y1 * (c * y0 + d * y1)

@@ -9,6 +9,7 @@ With ``s = [x, xd, phi, phid, d, b, c]``, mounting sign ``s_e`` and shell radius
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,26 @@ def inv_small(S: np.ndarray) -> np.ndarray:
         det = a * d - b * c
         return np.array([[d / det, -b / det], [-c / det, a / det]])
     return np.linalg.inv(S)
+
+
+def make_inv_small() -> Callable[[np.ndarray], np.ndarray]:
+    """:func:`inv_small` writing 2x2 inverses into one buffer of its own: for a filter's
+    ``inv`` hook, whose result (``SI``) is used at once and replaced by the next update. The
+    same divisions, without a fresh array per update."""
+    out = np.empty((2, 2))
+
+    def inv(S: np.ndarray) -> np.ndarray:
+        if S.shape[0] != 2:
+            return inv_small(S)
+        (a, b), (c, d) = S.tolist()
+        det = a * d - b * c
+        out[0, 0] = d / det
+        out[0, 1] = -b / det
+        out[1, 0] = -c / det
+        out[1, 1] = a / det
+        return out
+
+    return inv
 
 
 @dataclass(frozen=True, slots=True, eq=False)

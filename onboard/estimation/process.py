@@ -39,11 +39,25 @@ from .params import EstimatorParams
 _EPS = 1.0e-6  # forward-difference step for the Jacobian (m/s, rad, rad/s)
 
 
+def _flat(*entries: tuple[int, int]) -> np.ndarray:
+    """Row-major flat indices of ``(row, column)`` entries of a state-sized matrix."""
+    return np.array([i * STATE_DIM + j for i, j in entries], dtype=np.intp)
+
+
+# the entries of F and Q that _fill writes, in the order of its value tuples
+_F_INDEX = _flat((0, 1), (0, 2), (0, 3), (0, 4), (1, 1), (1, 2), (1, 3), (1, 4),
+                 (2, 1), (2, 2), (2, 3), (3, 1), (3, 2), (3, 3), (3, 4))  # fmt: skip
+_Q_INDEX = _flat((0, 0), (1, 1), (2, 2), (3, 3), (0, 1), (1, 0), (2, 3), (3, 2), (0, 2), (2, 0),
+                 (0, 3), (3, 0), (1, 2), (2, 1), (1, 3), (3, 1), (4, 4), (1, 4), (4, 1), (0, 4),
+                 (4, 0), (0, 5), (5, 0), (5, 5))  # fmt: skip
+
+
 class ProcessModel:
     """One prediction step of the estimator's state; fills :attr:`F` and :attr:`Q` for it."""
 
     __slots__ = ("_model", "_period", "_count", "_jac", "_qv", "_qw", "_qt", "_qd", "_qb0",
-                 "_slip2", "_slip_b", "_tau_c", "_var_c", "_hc", "_fc", "F", "Q")  # fmt: skip
+                 "_slip2", "_slip_b", "_tau_c", "_var_c", "_hc", "_fc", "F", "FT", "Q",
+                 "_f_flat", "_q_flat")  # fmt: skip
 
     def __init__(self, params: EstimatorParams) -> None:
         self._model = NominalModel(params.robot, gravity_factor=params.gravity_factor)
@@ -62,7 +76,10 @@ class ProcessModel:
         self._hc = math.nan  # the step F_cc and Q_cc were computed for
         self._fc = 1.0
         self.F = np.eye(STATE_DIM)
+        self.FT = self.F.T  # a view: always the transpose of the current F
         self.Q = np.zeros((STATE_DIM, STATE_DIM))
+        self._f_flat = self.F.reshape(-1)  # views for one fancy-indexed store per step
+        self._q_flat = self.Q.reshape(-1)
 
     def refresh_jacobian(self) -> None:
         """Recompute the Jacobian at the next step."""
@@ -73,12 +90,11 @@ class ProcessModel:
 
         Also sets :attr:`F` and :attr:`Q` for the covariance step."""
         x, v, phi, w, d, b, c = s
-        dyn = self._model.dynamics(v, phi, w)
-        g1, g2 = dyn.g1_m_s2_per_nm, dyn.g2_rad_s2_per_nm
-        a = dyn.f1_m_s2 + g1 * tau_nm + d
-        al = dyn.f2_rad_s2 + g2 * tau_nm
+        f1, f2, g1, g2 = self._model.dynamics_tuple(v, phi, w)
+        a = f1 + g1 * tau_nm + d
+        al = f2 + g2 * tau_nm
         if self._count == 0:
-            self._jac = self._jacobian(v, phi, w, dyn.f1_m_s2, dyn.f2_rad_s2, g1, g2)
+            self._jac = self._jacobian(v, phi, w, f1, f2, g1, g2)
         self._count = (self._count + 1) % self._period
         self._fill(tau_nm, h_s, g1, g2, abs(v))
         hh = 0.5 * h_s * h_s
@@ -100,14 +116,11 @@ class ProcessModel:
         self, v: float, phi: float, w: float, f1: float, f2: float, g1: float, g2: float
     ) -> tuple[float, ...]:
         """Forward differences ``(df1, df2, dg1, dg2)`` with respect to ``(xd, phi, phid)``."""
-        m = self._model
+        dynamics = self._model.dynamics_tuple
         out: list[float] = []
         for dv, dp, dw in ((_EPS, 0.0, 0.0), (0.0, _EPS, 0.0), (0.0, 0.0, _EPS)):
-            p = m.dynamics(v + dv, phi + dp, w + dw)
-            out += [
-                (p.f1_m_s2 - f1) / _EPS, (p.f2_rad_s2 - f2) / _EPS,
-                (p.g1_m_s2_per_nm - g1) / _EPS, (p.g2_rad_s2_per_nm - g2) / _EPS,
-            ]  # fmt: skip
+            pf1, pf2, pg1, pg2 = dynamics(v + dv, phi + dp, w + dw)
+            out += [(pf1 - f1) / _EPS, (pf2 - f2) / _EPS, (pg1 - g1) / _EPS, (pg2 - g2) / _EPS]
         return tuple(out)
 
     def _fill(self, tau: float, h: float, g1: float, g2: float, speed_abs: float) -> None:
@@ -118,38 +131,38 @@ class ProcessModel:
         ap, bp = j[4] + j[6] * tau, j[5] + j[7] * tau
         aw, bw = j[8] + j[10] * tau, j[9] + j[11] * tau
         k = 0.5 * h * h
-        F = self.F
-        F[0, 1], F[0, 2], F[0, 3], F[0, 4] = h + k * av, k * ap, k * aw, k
-        F[1, 1] = 1.0 + h * av + k * (av * av + aw * bv)
-        F[1, 2] = h * ap + k * (av * ap + aw * bp)
-        F[1, 3] = h * aw + k * (av * aw + ap + aw * bw)
-        F[1, 4] = h + k * av
-        F[2, 1], F[2, 2], F[2, 3] = k * bv, 1.0 + k * bp, h + k * bw
-        F[3, 1] = h * bv + k * (bv * av + bw * bv)
-        F[3, 2] = h * bp + k * (bv * ap + bw * bp)
-        F[3, 3] = 1.0 + h * bw + k * (bv * aw + bp + bw * bw)
-        F[3, 4] = k * bv
+        # F: the entries that differ from the identity (rows xd, phid and their integrals),
+        # stored with one fancy-indexed assignment (a numpy __setitem__ per entry costs more)
+        self._f_flat[_F_INDEX] = (
+            h + k * av, k * ap, k * aw, k,
+            1.0 + h * av + k * (av * av + aw * bv),
+            h * ap + k * (av * ap + aw * bp),
+            h * aw + k * (av * aw + ap + aw * bw),
+            h + k * av,
+            k * bv, 1.0 + k * bp, h + k * bw,
+            h * bv + k * (bv * av + bw * bv),
+            h * bp + k * (bv * ap + bw * bp),
+            1.0 + h * bw + k * (bv * aw + bp + bw * bw),
+            k * bv,
+        )  # fmt: skip
         qt = self._qt
         s11 = self._qv + qt * g1 * g1
         s22 = self._qw + qt * g2 * g2
         s12 = qt * g1 * g2
         h3 = h * h * h / 3.0
-        Q = self.Q
-        Q[0, 0], Q[1, 1], Q[2, 2], Q[3, 3] = s11 * h3, s11 * h, s22 * h3, s22 * h
-        Q[0, 1] = Q[1, 0] = s11 * k
-        Q[2, 3] = Q[3, 2] = s22 * k
-        Q[0, 2] = Q[2, 0] = s12 * h3
-        Q[0, 3] = Q[3, 0] = Q[1, 2] = Q[2, 1] = s12 * k
-        Q[1, 3] = Q[3, 1] = s12 * h
         qd = self._qd
-        Q[4, 4] = qd * h
-        Q[1, 4] = Q[4, 1] = qd * k
-        Q[0, 4] = Q[4, 0] = qd * h * h * h / 6.0
         # slip: x drifts against the rolling odometry, s (x/R) + b (the encoder) unchanged
         qs = self._slip2 * speed_abs * speed_abs * h
-        Q[0, 0] += qs
-        Q[0, 5] = Q[5, 0] = self._slip_b * qs
-        Q[5, 5] = self._qb0 * h + self._slip_b * self._slip_b * qs
+        q01, q23 = s11 * k, s22 * k
+        q02, q03, q13 = s12 * h3, s12 * k, s12 * h
+        q14, q04, q05 = qd * k, qd * h * h * h / 6.0, self._slip_b * qs
+        self._q_flat[_Q_INDEX] = (
+            s11 * h3 + qs, s11 * h, s22 * h3, s22 * h,
+            q01, q01, q23, q23, q02, q02, q03, q03, q03, q03, q13, q13,
+            qd * h, q14, q14, q04, q04, q05, q05,
+            self._qb0 * h + self._slip_b * self._slip_b * qs,
+        )  # fmt: skip
+        F, Q = self.F, self.Q
         if h != self._hc:  # the loop's step is fixed: exp() once, not per tick
             self._hc = h
             fc = math.exp(-h / self._tau_c)

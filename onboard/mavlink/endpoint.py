@@ -27,7 +27,8 @@ from onboard.mavlink.heartbeat import HeartbeatService
 from onboard.mavlink.link import COMPONENT_ID, Inbound, Link, Message
 from onboard.mavlink.missions import MissionService
 from onboard.mavlink.params_service import ParamsService
-from onboard.mavlink.signing import Check, SigningConfig, SigningState
+from onboard.mavlink.signing import Check, SigningConfig, SigningState, wall_ticks
+from onboard.mavlink.signing_store import SAVE_EVERY_S, TimestampStore
 from onboard.mavlink.statustext import SEVERITY_WARNING, StatusTextQueue, Throttle
 from onboard.mavlink.vehicle_api import CommandOutcome, VehicleCommands
 from onboard.params import ParamStore
@@ -40,8 +41,16 @@ _COUNTERS = (
     "rx_datagrams", "rx_bytes", "rx_packets", "tx_packets", "tx_errors", "rx_errors",
     "garbage_datagrams", "bad_frames", "unknown_messages", "not_for_us", "own_echo",
     "ignored", "handler_errors", "refused_unsigned", "refused_bad_signature",
-    "scheduler_errors",
+    "refused_replay", "scheduler_errors",
 )
+SIGNING_TEXT_PERIOD_S = 3.0
+"""At most one "Signing: refused ..." STATUSTEXT per this period (the counts are cumulative)."""
+SIGNING_REPORT_PERIOD_S = 1.0
+SIGNING_VALUES = (("SIG_REJ", ""), ("SIG_UNSIGN", "refused_unsigned"),
+                  ("SIG_BADSIG", "refused_bad_signature"), ("SIG_REPLAY", "refused_replay"))
+"""NAMED_VALUE_FLOATs sent at 1 Hz while signing is on: refusals in total and per kind."""
+_REFUSAL_COUNTER = {Check.UNSIGNED: "refused_unsigned", Check.BAD: "refused_bad_signature",
+                    Check.REPLAY: "refused_replay"}
 
 
 class _Counters:
@@ -71,8 +80,13 @@ class MavlinkEndpoint:
     """The onboard side of MAVLink 2 (sysid ``sysid``, component 1) on every URL in ``urls``.
 
     ``signing_key``: a 32-byte key (or a :class:`SigningConfig` for the policy and a persisted
-    ``initial_timestamp``); then every message sent is signed and unsigned / badly signed
-    commands, PARAM_SETs, mission uploads, SET_MODE and setpoints are refused (counted)."""
+    ``initial_timestamp``); then every message sent is signed and unsigned, badly signed and
+    replayed commands, PARAM_SETs, mission uploads, SET_MODE and setpoints are refused: counted
+    (``stats()``: refused_unsigned / refused_bad_signature / refused_replay), reported as
+    NAMED_VALUE_FLOAT ``SIG_REJ``, ``SIG_UNSIGN``, ``SIG_BADSIG``, ``SIG_REPLAY`` at 1 Hz and
+    as a STATUSTEXT "Signing: refused N unsigned, N bad, N replayed" at most every
+    ``signing_text_period_s``. ``signing_store`` persists the signing timestamp (loaded here,
+    saved every 10 s and at :meth:`stop`)."""
 
     def __init__(
         self,
@@ -91,6 +105,8 @@ class MavlinkEndpoint:
         statustext_rate_hz: float = 10.0,
         mission_timeout_s: float = 1.0,
         mission_retries: int = 5,
+        signing_store: TimestampStore | None = None,
+        signing_text_period_s: float = SIGNING_TEXT_PERIOD_S,
     ) -> None:
         if isinstance(sysid, bool) or not isinstance(sysid, int) or not 1 <= sysid <= 255:
             raise ConfigError(f"bad MAVLink sysid {sysid!r}: use 1-255")
@@ -106,7 +122,16 @@ class MavlinkEndpoint:
                 config = SigningConfig(bytes(config))
             except ValueError as exc:
                 raise ConfigError(f"bad signing key: {exc}") from exc
+        self._store = signing_store if config is not None else None
+        if config is not None and self._store is not None:
+            start = self._store.initial(wall_ticks(wall_fn()))
+            config = replace(config, initial_timestamp=max(config.initial_timestamp, start))
         self._signing = SigningState(config, wall_fn) if config is not None else None
+        self._signing_text_period_s = signing_text_period_s
+        self._signing_lock = threading.Lock()
+        self._signing_text_at: float | None = None  # when the last summary was queued
+        self._signing_text_due = False  # refusals since that summary
+        self._signing_report_at = self._store_saved_at = -1e18
         self._counters = _Counters()
         self._statustexts = StatusTextQueue(rate_hz=statustext_rate_hz)
         self._throttle = Throttle(1.0)
@@ -177,6 +202,7 @@ class MavlinkEndpoint:
             for link in self._links:
                 link.close()
             self.params.close()
+            self._save_timestamp()
 
     def __enter__(self) -> MavlinkEndpoint:
         self.start()
@@ -221,9 +247,23 @@ class MavlinkEndpoint:
         return out
 
     @property
+    def links(self) -> tuple[Link, ...]:
+        """The open links (empty before :meth:`start`)."""
+        return tuple(self._links)
+
+    @property
     def signing_timestamp(self) -> int | None:
-        """The signing timestamp to persist across restarts (None when signing is off)."""
-        return None if self._signing is None else self._signing.timestamp
+        """The signing timestamp to persist across restarts (None when signing is off): at
+        least every timestamp already sent on any link."""
+        if self._signing is None:
+            return None
+        sent = [int(link.mav.signing.timestamp) for link in list(self._links)]
+        return max([self._signing.timestamp, *sent])
+
+    def _save_timestamp(self) -> None:
+        stamp = self.signing_timestamp
+        if self._store is not None and stamp is not None:
+            self._store.save(stamp)
 
     def _comm_errors(self) -> int:
         return self._counters.get("bad_frames")
@@ -240,22 +280,27 @@ class MavlinkEndpoint:
                 self._stop.wait(_IDLE_S)
                 continue
             for data in chunks:
-                self._counters.add("rx_datagrams")
-                self._counters.add("rx_bytes", len(data))
-                try:
-                    result = link.parse(data)
-                except Exception:  # the parser itself failed: drop the datagram
-                    self._counters.add("garbage_datagrams")
-                    log.debug("parser failure on %s", link.url, exc_info=True)
-                    continue
-                if result.bad_frames:
-                    self._counters.add("bad_frames", result.bad_frames)
-                    if link.datagrams:
-                        self._counters.add("garbage_datagrams")
-                if result.unknown:
-                    self._counters.add("unknown_messages", result.unknown)
-                for msg in result.messages:
-                    self._dispatch(link, msg)
+                self.receive(link, data)
+
+    def receive(self, link: Link, data: bytes) -> None:
+        """Handle one datagram (or stream chunk) that arrived on ``link``; never raises (the
+        receive threads call this; tests may too)."""
+        self._counters.add("rx_datagrams")
+        self._counters.add("rx_bytes", len(data))
+        try:
+            result = link.parse(data)
+        except Exception:  # the parser itself failed: drop the datagram
+            self._counters.add("garbage_datagrams")
+            log.debug("parser failure on %s", link.url, exc_info=True)
+            return
+        if result.bad_frames:
+            self._counters.add("bad_frames", result.bad_frames)
+            if link.datagrams:
+                self._counters.add("garbage_datagrams")
+        if result.unknown:
+            self._counters.add("unknown_messages", result.unknown)
+        for msg in result.messages:
+            self._dispatch(link, msg)
 
     def _dispatch(self, link: Link, msg: Message) -> None:
         self._counters.add("rx_packets")
@@ -296,19 +341,57 @@ class MavlinkEndpoint:
         mtype = msg.get_type()
         if check is Check.GOOD:
             return inbound
-        if check is Check.UNSIGNED and self._signing.config.admits_unsigned(mtype):
+        command = int(msg.command) if mtype in ("COMMAND_LONG", "COMMAND_INT") else None
+        if check is Check.UNSIGNED and self._signing.config.admits_unsigned(mtype, command):
             return replace(inbound, authenticated=False)
-        who = f"{inbound.src_system}/{inbound.src_component}"
-        if check is Check.UNSIGNED:
-            self._counters.add("refused_unsigned")
-            text = f"Unsigned {mtype} refused ({who})"
-        else:
-            self._counters.add("refused_bad_signature")
-            text = f"Bad signature: {mtype} refused ({who})"
-        if self._throttle.allow("signing:" + check.value, self._time_fn()):
-            self.push_statustext(SEVERITY_WARNING, text)
+        self._counters.add(_REFUSAL_COUNTER[check])
+        now = self._time_fn()
+        if self._throttle.allow("signing:" + check.value, now):
+            log.warning("signing: %s %s from %d/%d on %s refused", check.value, mtype,
+                        inbound.src_system, inbound.src_component, inbound.link.url)
+        with self._signing_lock:
+            self._signing_text_due = True
+        self._signing_summary(now)
         self._deny(inbound)
         return None
+
+    def _signing_summary(self, now: float) -> None:
+        """Queue "Signing: refused ..." when refusals happened since the last one and the
+        period allows (the receive threads call this at once, the scheduler later)."""
+        with self._signing_lock:
+            last = self._signing_text_at
+            if not self._signing_text_due or (
+                    last is not None and now - last < self._signing_text_period_s):
+                return
+            self._signing_text_at, self._signing_text_due = now, False
+        c = self._counters.snapshot()
+        self.push_statustext(
+            SEVERITY_WARNING,
+            f"Signing: refused {c['refused_unsigned']} unsigned, "
+            f"{c['refused_bad_signature']} bad, {c['refused_replay']} replayed",
+        )
+
+    def _signing_report(self, now: float) -> float:
+        """1 Hz refusal counters, the pending summary, the periodic timestamp save; returns
+        when the next report is due."""
+        self._signing_summary(now)
+        if now - self._store_saved_at >= SAVE_EVERY_S:
+            self._store_saved_at = now
+            self._save_timestamp()
+        if now - self._signing_report_at >= SIGNING_REPORT_PERIOD_S:
+            self._signing_report_at = now
+            c = self._counters.snapshot()
+            total = sum(c[name] for name in _REFUSAL_COUNTER.values())
+            t_ms = int(max(0.0, now) * 1000.0) & 0xFFFFFFFF
+            for name, counter in SIGNING_VALUES:
+                value = c[counter] if counter else total
+                self.send(mavlink2.MAVLink_named_value_float_message(
+                    t_ms, name.encode("ascii"), float(value)))
+        next_s = self._signing_report_at + SIGNING_REPORT_PERIOD_S
+        with self._signing_lock:
+            if self._signing_text_due and self._signing_text_at is not None:
+                next_s = min(next_s, self._signing_text_at + self._signing_text_period_s)
+        return next_s
 
     def _deny(self, inbound: Inbound) -> None:
         """Tell a refused sender no (commands, SET_MODE, mission uploads) instead of silence."""
@@ -355,6 +438,8 @@ class MavlinkEndpoint:
                     self.send(msg)
         next_s = self.streams.next_deadline()
         next_s = min(next_s, self.params.poll(now), self.missions.poll(now))
+        if self._signing is not None:
+            next_s = min(next_s, self._signing_report(now))
         for chunk in self._statustexts.pop_ready(now):
             self.send(
                 mavlink2.MAVLink_statustext_message(

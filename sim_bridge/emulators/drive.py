@@ -14,7 +14,9 @@ Behaviour emulated:
   loops are not emulated, their torque is 0), limited to ``min(torque_limit_nm,
   torque_constant * current_limit)`` and cut to 0 when pushing beyond the velocity limit
   (ODrive's ``enable_torque_mode_vel_limit``);
-- watchdog: no Set_Input_Torque for ``watchdog_timeout_s`` in closed loop -> IDLE with
+- watchdog (``axis.config.watchdog_timeout``, saved on the drive): fed by EVERY frame
+  addressed to the axis, as CANSimple's ``do_command`` calls ``axis.watchdog_feed()`` before
+  dispatching; no frame for ``watchdog_timeout_s`` in closed loop -> IDLE with
   WATCHDOG_TIMER_EXPIRED (active error and disarm reason); Estop -> IDLE with
   ESTOP_REQUESTED; Clear_Errors clears both words; Reboot (or :meth:`reboot`) -> silent for
   ``reboot_s``, then IDLE, errors cleared, settings back to the configured defaults;
@@ -160,7 +162,7 @@ class DriveEmulator:
         self.input_torque_nm = 0.0
         self.current_limit_a = c.current_limit_a
         self.velocity_limit_turns_s = c.velocity_limit_turns_s
-        self._last_torque_s = now_s
+        self._last_feed_s = now_s
         self._heartbeat.restart(now_s)
         self._encoder.restart(now_s)
         self._bus_vi.restart(now_s)
@@ -169,6 +171,11 @@ class DriveEmulator:
     def node_id(self) -> int:
         """CAN node id."""
         return self.config.node_id
+
+    @property
+    def last_feed_s(self) -> float:
+        """Simulated time the watchdog was last fed (the last frame to this axis)."""
+        return self._last_feed_s
 
     @property
     def rebooting(self) -> bool:
@@ -242,6 +249,7 @@ class DriveEmulator:
         if self.rebooting or frame.is_extended or node != self.config.node_id:
             st.ignored += 1
             return []
+        self._last_feed_s = now_s
         msg = oc.decode(frame.arbitration_id, frame.data, frame.is_remote)
         if isinstance(msg, oc.DecodeError):
             if msg.reason is oc.DecodeReason.UNKNOWN_COMMAND:
@@ -253,7 +261,6 @@ class DriveEmulator:
             return self._send([self._answer(msg.cmd_id)])
         if isinstance(msg, oc.SetInputTorque):
             self.input_torque_nm = msg.torque_nm
-            self._last_torque_s = now_s
             st.torque_commands += 1
         elif isinstance(msg, oc.SetAxisState):
             self._request_state(msg.axis_requested_state, now_s)
@@ -286,7 +293,6 @@ class DriveEmulator:
                 return
             if self.axis_state != oc.AxisState.CLOSED_LOOP_CONTROL:
                 self.input_torque_nm = 0.0
-                self._last_torque_s = now_s
             self.axis_state = oc.AxisState.CLOSED_LOOP_CONTROL
             self.procedure_result = oc.ProcedureResult.BUSY
         elif state == oc.AxisState.IDLE or state in _CALIBRATIONS:
@@ -337,7 +343,7 @@ class DriveEmulator:
             return []
         c = self.config
         if (self.axis_state == oc.AxisState.CLOSED_LOOP_CONTROL and c.watchdog_timeout_s > 0.0
-                and now_s - self._last_torque_s > c.watchdog_timeout_s + _EPS_S):
+                and now_s - self._last_feed_s > c.watchdog_timeout_s + _EPS_S):
             self._disarm(oc.AxisError.WATCHDOG_TIMER_EXPIRED)
             self.stats.watchdog_trips += 1
         self._update_power()

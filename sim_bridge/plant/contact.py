@@ -12,6 +12,9 @@ a concave corner) and a ramp top or drop edge (one convex vertex) are all exact,
 from __future__ import annotations
 
 import math
+from typing import Any
+
+import numpy as np
 
 from .course import FAR_M, Course
 from .params import ContactMaterial, PlantParams
@@ -112,6 +115,42 @@ class Terrain:
                     dist = math.sqrt(dist2)
                     out.append((r - dist, ex / dist, ez / dist, k, c, mu, delta, fid))
         return out
+
+    def kernel_tables(self) -> tuple[Any, ...]:
+        """The broad phase and features as flat arrays for :mod:`.kernel`: ``(grid, n_cells,
+        faces, face_ptr, face_idx, verts, vert_ptr, vert_idx, max_contacts)`` with
+        ``grid = [lo, hi, 1/cell]``, feature rows in the tuples' order and, per cell (then the
+        left and the right catch-alls), CSR lists of rows in the order :meth:`contacts` visits
+        them."""
+        cells = (*self._cells, self._left, self._right)
+        face_rows: dict[int, int] = {}
+        vert_rows: dict[int, int] = {}
+        faces: list[tuple[float, ...]] = []
+        verts: list[tuple[float, ...]] = []
+        face_idx: list[int] = []
+        vert_idx: list[int] = []
+        face_ptr, vert_ptr = [0], [0]
+        for cell_faces, cell_verts in cells:
+            for f in cell_faces:
+                if f[-1] not in face_rows:
+                    face_rows[f[-1]] = len(faces)
+                    faces.append(tuple(float(v) for v in f))
+                face_idx.append(face_rows[f[-1]])
+            for v in cell_verts:
+                if v[-1] not in vert_rows:
+                    vert_rows[v[-1]] = len(verts)
+                    verts.append(tuple(float(x) for x in v))
+                vert_idx.append(vert_rows[v[-1]])
+            face_ptr.append(len(face_idx))
+            vert_ptr.append(len(vert_idx))
+        max_contacts = max((len(f) + len(v) for f, v in cells), default=0)
+        return (
+            np.array([self._lo, self._hi, self._inv_cell]), len(self._cells),
+            np.array(faces, dtype=float).reshape(-1, 12), np.array(face_ptr, dtype=np.int64),
+            np.array(face_idx, dtype=np.int64), np.array(verts, dtype=float).reshape(-1, 11),
+            np.array(vert_ptr, dtype=np.int64), np.array(vert_idx, dtype=np.int64),
+            max(1, max_contacts),
+        )
 
     def spring_energy_j(self, cx: float, cz: float) -> float:
         """Elastic energy ``sum 0.5 k d^2`` stored in the contact springs."""

@@ -41,6 +41,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from . import kernel
 from .contact import Terrain
 from .params import PlantParams
 
@@ -67,6 +70,7 @@ class Dynamics:
         "_inv_w_eps",
         "_ft_prev",
         "terrain",
+        "_kernel",
     )
 
     def __init__(self, params: PlantParams, terrain: Terrain) -> None:
@@ -89,10 +93,23 @@ class Dynamics:
         self._inv_w_eps = 1.0 / p.rolling_regularisation_rad_s
         self._ft_prev = [0.0] * terrain.n_features
         self.terrain = terrain
+        self._kernel: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        if kernel.enabled():  # the compiled transcription of advance (same numbers, ~30x faster)
+            consts = np.zeros(kernel.N_CONSTS)
+            for index, value in ((kernel.C_INV_M, self._inv_m), (kernel.C_INV_I1, self._inv_i1),
+                                 (kernel.C_INV_JR, self._inv_jr), (kernel.C_E, self._e),
+                                 (kernel.C_R, self._r), (kernel.C_ZETA, self._zeta),
+                                 (kernel.C_KD, self._kd), (kernel.C_EPS, self._eps),
+                                 (kernel.C_INV_W_EPS, self._inv_w_eps), (kernel.C_G, self._g),
+                                 (kernel.C_I1, self._i1)):  # fmt: skip
+                consts[index] = value
+            self._kernel = kernel.pack(consts, terrain.kernel_tables(), terrain.n_features)
 
     def clear_friction_memory(self) -> None:
         """Forget the warm-start friction forces (on reset)."""
         self._ft_prev = [0.0] * len(self._ft_prev)
+        if self._kernel is not None:
+            self._kernel[2][:] = 0.0  # the work array: friction memory, contact scratch
 
     def to_com(
         self, x: float, xd: float, z: float, zd: float, phi: float, phid: float
@@ -115,6 +132,16 @@ class Dynamics:
         ``tau += motor_alpha (tau_target - tau)`` per substep (exact first-order lag). Returns the
         new state and the total normal force of the last substep (0 when airborne).
         """
+        if self._kernel is not None and kernel.advance_jit is not None:
+            *state, fn_total = kernel.advance_jit(s, tau_target_nm, n, h, motor_alpha,
+                                                  *self._kernel)
+            return tuple(state), fn_total  # type: ignore[return-value]
+        return self._advance_py(s, tau_target_nm, n, h, motor_alpha)
+
+    def _advance_py(
+        self, s: State, tau_target_nm: float, n: int, h: float, motor_alpha: float
+    ) -> tuple[State, float]:
+        """The reference implementation of :meth:`advance` (plain Python)."""
         X, Xd, Z, Zd, th, thd, phi, phid, tau = s
         inv_m, inv_i1, inv_jr, e, r = self._inv_m, self._inv_i1, self._inv_jr, self._e, self._r
         zeta, kd, eps, inv_w_eps = self._zeta, self._kd, self._eps, self._inv_w_eps

@@ -139,6 +139,17 @@ class VirtualCanBus(can.BusABC):
         with self._send_lock:
             self._write(record, timeout)
 
+    def send_batch(self, msgs: Sequence[can.Message], timeout: float | None = None) -> None:
+        """Put several frames on the bus, in order, with one socket write (one wake-up of the
+        hub and of every reader instead of one per frame). Same checks and errors as
+        :meth:`send`; nothing is sent if any frame is malformed."""
+        if self._is_shutdown:
+            raise can.CanOperationError("send on a vcan bus that is shut down")
+        records = b"".join([wire.encode_frame(msg, self._fd) for msg in msgs])
+        if records:
+            with self._send_lock:
+                self._write(records, timeout)
+
     def _write(self, record: bytes, timeout: float | None) -> None:
         view = memoryview(record)
         deadline = None if timeout is None else time.monotonic() + timeout

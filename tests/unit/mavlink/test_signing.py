@@ -53,7 +53,7 @@ def test_unsigned_command_is_refused_and_counted(signed_link, vehicle) -> None:
     assert ack.result == M.MAV_RESULT_DENIED
     assert vehicle.called("arm") == []
     assert endpoint.stats()["refused_unsigned"] == 1
-    assert gcs.recv("STATUSTEXT", 2.0).text == "Unsigned COMMAND_LONG refused (255/190)"
+    assert gcs.recv("STATUSTEXT", 2.0).text == "Signing: refused 1 unsigned, 0 bad, 0 replayed"
     gcs.mav.param_set_send(1, 1, b"FAI_K1", 5.0, M.MAV_PARAM_TYPE_REAL32)
     gcs.mav.mission_count_send(1, 1, 2, 0)
     assert gcs.recv("MISSION_ACK").type == M.MAV_MISSION_DENIED
@@ -78,9 +78,9 @@ def test_correctly_signed_command_is_accepted(signed_link, vehicle, until) -> No
 
 
 def test_unsigned_heartbeat_and_reads_are_admitted_but_do_not_feed_the_failsafe(
-    signed_link, vehicle, until
+    link_factory, vehicle, until
 ) -> None:
-    endpoint, gcs = signed_link
+    endpoint, gcs = link_factory(signing_key=SigningConfig(KEY, allow_unsigned_readonly=True))
     gcs.heartbeat()
     assert until(lambda: endpoint.stats()["peers"] == 1)
     assert vehicle.gcs_heartbeats == 0
@@ -98,7 +98,8 @@ def test_replayed_frame_is_refused(signed_link, vehicle) -> None:
     gcs.conn.write(data)
     assert gcs.recv("COMMAND_ACK").result == M.MAV_RESULT_DENIED
     assert vehicle.called("change_speed") == [2.0]
-    assert endpoint.stats()["refused_bad_signature"] == 1
+    assert endpoint.stats()["refused_replay"] == 1
+    assert endpoint.stats()["refused_bad_signature"] == 0
 
 
 def test_a_forged_future_timestamp_does_not_lock_the_real_gcs_out(signed_link, vehicle) -> None:
@@ -119,9 +120,16 @@ def test_signing_state_timestamp_and_policy() -> None:
     ahead = SigningState(SigningConfig(KEY, initial_timestamp=first + 10**9), lambda: now[0])
     assert ahead.timestamp == first + 10**9  # a persisted timestamp is never gone back on
     assert state.check(b"\xfe\x09" + b"\x00" * 20, 255, 190) is Check.UNSIGNED
-    cfg = SigningConfig(KEY, allow_unsigned_readonly=False)
+    cfg = SigningConfig(KEY)  # the default: nothing unsigned but heartbeats
     assert cfg.admits_unsigned("HEARTBEAT") and not cfg.admits_unsigned("PARAM_REQUEST_LIST")
-    assert SigningConfig(KEY).admits_unsigned("PARAM_REQUEST_LIST")
-    assert not SigningConfig(KEY).admits_unsigned("COMMAND_LONG")
+    assert not cfg.admits_unsigned("COMMAND_LONG", M.MAV_CMD_SET_MESSAGE_INTERVAL)
+    reads = SigningConfig(KEY, allow_unsigned_readonly=True)
+    assert reads.admits_unsigned("PARAM_REQUEST_LIST")
+    assert reads.admits_unsigned("COMMAND_LONG", M.MAV_CMD_SET_MESSAGE_INTERVAL)
+    assert reads.admits_unsigned("COMMAND_INT", M.MAV_CMD_REQUEST_MESSAGE)
+    for mtype, command in (("COMMAND_LONG", ARM), ("COMMAND_INT", M.MAV_CMD_DO_SET_MODE),
+                           ("PARAM_SET", None), ("MISSION_COUNT", None), ("SET_MODE", None),
+                           ("SET_POSITION_TARGET_LOCAL_NED", None), ("COMMAND_LONG", None)):
+        assert not reads.admits_unsigned(mtype, command), mtype
     with pytest.raises(ValueError):
         SigningConfig(b"too short")

@@ -22,11 +22,14 @@ class FakeDrives:
     def __init__(self) -> None:
         self.healthy = True
         self.commands: list[tuple[str, Any]] = []
+        self.axis_state: Any = None
+        self.heartbeats = 0
 
     def snapshot(self, node: int) -> SimpleNamespace:
         return SimpleNamespace(encoder_frames=0, pos_rad=None, vel_rad_s=None, found=True,
                                healthy=self.healthy, axis_error=0, bus_voltage_v=24.0,
-                               bus_current_a=0.5)
+                               bus_current_a=0.5, axis_state=self.axis_state,
+                               heartbeat_frames=self.heartbeats)
 
     def set_input_torque(self, node: int, torque: float) -> bool:
         self.commands.append(("torque", torque))
@@ -137,3 +140,17 @@ def test_given_a_watchdog_request_then_the_next_tick_disarms() -> None:
     vehicle.request_disarm("control loop stalled for 250 ms")
     vehicle.tick(0.002)
     assert not vehicle.armed and any("stalled" in t for t in texts)
+
+
+def test_given_a_disarmed_vehicle_whose_drive_stays_armed_then_idle_is_sent_again() -> None:
+    vehicle, drives, _ = make_vehicle()
+    drives.axis_state, drives.heartbeats = 8, 5  # CLOSED_LOOP_CONTROL: the IDLE was lost
+    vehicle.tick(0.0)
+    vehicle.tick(0.002)  # same heartbeat: no second IDLE
+    assert drives.commands.count(("state", 1)) == 1
+    drives.heartbeats = 6
+    vehicle.tick(0.004)
+    assert drives.commands.count(("state", 1)) == 2
+    drives.axis_state, drives.heartbeats = 1, 7
+    vehicle.tick(0.006)
+    assert drives.commands.count(("state", 1)) == 2

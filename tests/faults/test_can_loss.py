@@ -1,0 +1,75 @@
+"""CAN frame loss in both directions (``--can-drop-rate``) while driving at 1 m/s.
+
+"Tracking" is the speed 3 s after the command (the end of F-AIHSMC's catch-up overshoot; the
+same run without loss is at 1.075 m/s then, 0.98-1.08 m/s after) within 0.15 m/s of the
+setpoint and on average within 0.05. Measured (seed 3): at 1 % 0.98-1.12 m/s. At 10 %
+three encoder estimates of one drive in a row are lost about once a second (p = 1e-3 per
+period and drive), which is the drive timeout (3 periods): the vehicle disarms ONCE with
+"Failsafe: drive N timeout", the drive goes IDLE and nothing re-arms by itself.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+SPEED_M_S = 1.0
+SPEED_TOL_M_S = 0.15
+MEAN_TOL_M_S = 0.05
+PERIOD_S = 1.0 / 500.0
+IDLE = 1.0  # ODrive AxisState.IDLE
+
+
+def dropped(out: Any) -> str:
+    core = out.summary["core"]
+    sent = core["tx_frames"] + core["tx_dropped"]
+    return (f"host->drive {core['rx_dropped']}/{core['rx_frames']}, "
+            f"drive->host {core['tx_dropped']}/{sent}")
+
+
+def test_given_1_percent_frame_loss_then_the_speed_is_still_tracked(rig: Any) -> None:
+    r = rig("--can-drop-rate", "0.01", "--seed", "3")
+    r.drive(SPEED_M_S)
+    r.watch(8.0)
+    out = r.finish()
+    armed_s = out.armed_at()
+    speed = out.truth_window("xd_m_s", out.settled_at(), 8.0)
+    print(f"1 %: {dropped(out)}; speed {speed.min():.3f}..{speed.max():.3f} m/s, mean "
+          f"{speed.mean():.3f}")
+    assert out.armed_changes() == [(armed_s, True)], out.seen.texts
+    assert out.summary["core"]["tx_dropped"] > 50 and out.summary["core"]["rx_dropped"] > 20
+    assert np.abs(speed - SPEED_M_S).max() < SPEED_TOL_M_S
+    assert abs(speed.mean() - SPEED_M_S) < MEAN_TOL_M_S
+    assert out.onboard_rc == 0
+
+
+def test_given_10_percent_frame_loss_then_it_tracks_or_disarms_once_with_a_reason(
+    rig: Any
+) -> None:
+    r = rig("--can-drop-rate", "0.1", "--seed", "3")
+    r.drive(SPEED_M_S)
+
+    def disarmed(seen: Any) -> bool:
+        return any(not armed for _t, armed, _m in seen.heartbeats[-3:])
+
+    seen = r.watch(8.0, stop=disarmed)
+    r.watch(seen.t_s + 1.0)  # nothing re-arms
+    out = r.finish()
+    changes = out.armed_changes()
+    print(f"10 %: {dropped(out)}; armed/disarmed at {changes}; "
+          f"texts {[text for _t, text in out.seen.texts]}")
+    core = out.summary["core"]
+    assert 0.07 < core["tx_dropped"] / (core["tx_frames"] + core["tx_dropped"]) < 0.13
+    assert changes[0][1]  # it armed
+    if len(changes) == 1:  # kept going: it must still track
+        speed = out.truth_window("xd_m_s", out.settled_at(), 8.0)
+        assert np.abs(speed - SPEED_M_S).max() < SPEED_TOL_M_S
+    else:
+        assert len(changes) == 2, changes  # one disarm, no storm
+        assert out.seen.text("Failsafe: drive") is not None, out.seen.texts
+        disarm_s = changes[1][0]
+        after = out.truth["t_s"] > disarm_s + 4 * PERIOD_S  # zero torque is sent every tick
+        assert (out.truth["drive_torque_nm"][after] == 0.0).all()
+        assert out.truth["axis_state"][-1] == IDLE
+    assert out.onboard_rc == 0
