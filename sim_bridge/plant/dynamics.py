@@ -104,6 +104,9 @@ class Dynamics:
                                  (kernel.C_I1, self._i1)):  # fmt: skip
                 consts[index] = value
             self._kernel = kernel.pack(consts, terrain.kernel_tables(), terrain.n_features)
+            # load (or compile) the kernel now, not at the first step: numba's first call in a
+            # process takes ~1 s, which a realtime or lockstep simulator must not spend mid-run
+            kernel.warm_up(self._kernel)
 
     def clear_friction_memory(self) -> None:
         """Forget the warm-start friction forces (on reset)."""
@@ -133,7 +136,8 @@ class Dynamics:
         new state and the total normal force of the last substep (0 when airborne).
         """
         if self._kernel is not None and kernel.advance_jit is not None:
-            *state, fn_total = kernel.advance_jit(s, tau_target_nm, n, h, motor_alpha,
+            # floats always: another argument type would compile another specialisation
+            *state, fn_total = kernel.advance_jit(s, float(tau_target_nm), n, h, motor_alpha,
                                                   *self._kernel)
             return tuple(state), fn_total  # type: ignore[return-value]
         return self._advance_py(s, tau_target_nm, n, h, motor_alpha)

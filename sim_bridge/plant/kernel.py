@@ -8,8 +8,9 @@ Why: the desk experiment, the tuner and the lockstep simulator spend most of the
 the same libm functions CPython calls: the trajectories are bit-identical to the Python code,
 which stays the reference and the fallback (tests/unit/sim_bridge/test_plant_kernel.py).
 
-Used when numba imports and ``SPHEREPILOT_JIT`` is not ``0``; compiled on first use and cached
-on disk (``cache=True``: ~2 s once, then a fraction of a second per process).
+Used when numba imports and ``SPHEREPILOT_JIT`` is not ``0``; compiled once per change of this
+file and cached on disk (``cache=True``, a few seconds), then loaded in ~1 s per process by
+:func:`warm_up` when the plant is built, never at a step.
 """
 
 from __future__ import annotations
@@ -221,6 +222,13 @@ def pack(consts: np.ndarray, tables: tuple[Any, ...],
                          face_ptr, vert_ptr, face_idx, vert_idx)).astype(np.int64)
     work = np.zeros(max(1, n_features) + CONTACT_COLS * max_contacts)
     return fb, ib, work
+
+
+def warm_up(packed: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    """Call the kernel once with the argument types of every step (zero substeps: no state
+    changes), so it is loaded from the disk cache, or compiled, before the simulation runs."""
+    if advance_jit is not None:
+        advance_jit((0.0,) * 9, 0.0, 0, 0.0005, 1.0, *packed)
 
 
 if _njit is not None:

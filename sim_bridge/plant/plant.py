@@ -85,7 +85,7 @@ class Plant:
             if abs(dz) < 1e-12:
                 break
         X, Xd, Z, Zd = self._dyn.to_com(x_m, xd_m_s, z, 0.0, phi_rad, 0.0)
-        self._s = (X, Xd, Z, Zd, x_m / r, xd_m_s / r, phi_rad, 0.0, 0.0)
+        self._s = (X, Xd, Z, Zd, x_m / r, xd_m_s / r, float(phi_rad), 0.0, 0.0)
         self._dyn.clear_friction_memory()
         self._t_ns = 0
         self._fn = mg
