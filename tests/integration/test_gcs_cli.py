@@ -163,7 +163,7 @@ def test_given_a_signing_robot_that_cannot_arm_then_arm_exits_1_with_its_prearm_
     assert one_line(refused.stderr).startswith("spherepilot-gcs: arm refused: PreArm: ")
     unsigned = robot.gcs("arm")
     assert unsigned.returncode == 1
-    assert "Unsigned COMMAND_LONG refused" in one_line(unsigned.stderr)
+    assert "Signing: refused 1 unsigned" in one_line(unsigned.stderr)
     assert "give --signing-key" in unsigned.stderr
 
 
