@@ -3,7 +3,13 @@ clock (with the whole vehicle tick as the work, see :func:`wall_loop`)."""
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -91,6 +97,32 @@ def wall_loop(rate_hz: float, seconds: float = 10.0, work: str = "vehicle") -> d
         "compute_p99_us": round(stats.compute_p99_us, 1),
         "ticks": float(ticks),
     }
+
+
+def wall_loop_process(rate_hz: float, seconds: float = 10.0, *,
+                      realtime: bool = True) -> dict[str, Any]:
+    """:func:`wall_loop` in a child process that first asks for SCHED_FIFO and locked memory
+    (:func:`onboard.clock.try_realtime_scheduling`, what ``onboard run`` does with
+    ``realtime = true``), so the rest of the benchmarks keep normal scheduling. ``scheduling``
+    in the result says what was granted."""
+    code = (
+        "import json\n"
+        "from bench import loop_bench\n"
+        "from onboard.clock import try_realtime_scheduling\n"
+        f"granted = try_realtime_scheduling() if {realtime!r} else 'normal scheduling'\n"
+        f"result = loop_bench.wall_loop({rate_hz!r}, {seconds!r})\n"
+        "result['scheduling'] = granted\n"
+        "print(json.dumps(result))\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH")) if p)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True,
+                          text=True, timeout=120.0 + 2.0 * seconds, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f"loop benchmark failed: {proc.stderr.strip()[-500:]}")
+    result: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return result
 
 
 def _vehicle_wall_loop(rate_hz: float, seconds: float) -> dict[str, float]:

@@ -150,11 +150,17 @@ register("tick_compute", {
                            "median of 3 x 10 s (bench/tick_bench.py)",
     "tick_compute_us_p99": "us, as tick_compute_us_p50, 99th percentile",
 }, _tick)
-register("loop_500hz", "wall-clock loop (WallClock + ControlLoop) at 500 Hz for 10 s; the tick "
-         "is the whole vehicle tick plus the emulated robot's answer in the same thread; "
-         "period p50/p99/max (us) and overruns (% of ticks starting > 1 period late)",
-         lambda: loop_bench.wall_loop(500.0, 10.0))
-register("loop_1khz", "as loop_500hz at 1 kHz for 10 s", lambda: loop_bench.wall_loop(1000.0, 10.0))
+register("loop_500hz", "wall-clock loop (WallClock + ControlLoop) at 500 Hz for 10 s in a child "
+         "process with SCHED_FIFO when granted (as onboard run with realtime = true; "
+         "'scheduling' says); the tick is the whole vehicle tick plus the emulated robot's "
+         "answer in the same thread; period p50/p99/max (us) over every tick, overruns (% of "
+         "ticks starting > 1 period late), compute = the tick, vehicle_tick = its onboard part",
+         lambda: loop_bench.wall_loop_process(500.0, 10.0))
+register("loop_1khz", "as loop_500hz at 1 kHz for 10 s",
+         lambda: loop_bench.wall_loop_process(1000.0, 10.0))
+register("loop_1khz_normal_scheduling", "as loop_1khz without SCHED_FIFO (the machine's other "
+         "load preempts the loop)", lambda: loop_bench.wall_loop_process(1000.0, 10.0,
+                                                                          realtime=False))
 register("stack", {
     "lockstep_speed_x_realtime": "vehicle s per wall s: serve --lockstep + onboard run + a "
                                  "pymavlink GCS (processes), GUIDED 3 m/s, median of 3 x 10 s",

@@ -121,12 +121,8 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
     speed = exp.speed_mps
     phi_ref = NominalModel().balance_angle_rad(speed)
     x0_m = rig.observe().x_m
-    t = np.zeros(n)
-    x = np.zeros(n)
-    xd = np.zeros(n)
-    phi = np.zeros(n)
-    torque = np.zeros(n)
-    diag_rows: list[dict[str, float]] = []
+    samples: list[tuple[float, float, float, float, float]] = []  # arrays at the end: a list
+    diag_rows: list[dict[str, float]] = []  # append per step is cheaper than five array stores
     lost = False
     started = time.perf_counter()
     count = n
@@ -135,13 +131,15 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
         reference = Reference(x0_m + speed * time_s, speed, 0.0)
         tau, diag = controller.step(rig.observe(), reference, dt_s)
         state = rig.truth()
-        t[k], x[k], xd[k], phi[k], torque[k] = time_s, state.x_m, state.xd_m_s, state.phi_rad, tau
+        samples.append((time_s, state.x_m, state.xd_m_s, state.phi_rad, tau))
         diag_rows.append(diag)
         if not math.isfinite(state.phi_rad) or abs(state.phi_rad) > LOST_PHI_RAD:
             lost, count = True, k + 1
             break
         rig.apply(tau, dt_s)
     wall_s = time.perf_counter() - started
+    table = np.array(samples, dtype=float).reshape(-1, 5)
+    t, x, xd, phi, torque = (table[:, i].copy() for i in range(5))
     t, x, xd, phi, torque = t[:count], x[:count], xd[:count], phi[:count], torque[:count]
     trace = Trace(
         t_s=t,

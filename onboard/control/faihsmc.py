@@ -180,13 +180,12 @@ class FaiHsmc:
         phi_d = self._phi_d_cache[1]
         e_x, e_phi = reference.x_m - state.x_m, phi_d - state.phi_rad
         ed_x, ed_phi = reference.xd_m_s - state.xd_m_s, -state.phid_rad_s
-        errors = ((e_x, ed_x, reference.xdd_m_s2), (e_phi, ed_phi, 0.0))
         f1, f2, g1, g2 = self.model.dynamics_tuple(state.xd_m_s, state.phi_rad, state.phid_rad_s)
-        gain = (g1, g2)
         # e''(u) = qdd_d - f - g u, affine in u
         edd: list[Affine] = [(reference.xdd_m_s2 - f1, -g1), (0.0 - f2, -g2)]
         chains = self._chains
         if chains is None or dt_s != self._dt_s:
+            errors = ((e_x, ed_x, reference.xdd_m_s2), (e_phi, ed_phi, 0.0))
             chains = self._ensure_chains(dt_s, errors, edd)
         if v.torque_solve == "previous":
             edd_ops = [(a + b * self._u_prev, 0.0) for a, b in edd]
@@ -234,10 +233,13 @@ class FaiHsmc:
         s_value = s_lin[0] + s_lin[1] * u_applied
         sdot_i = [sd1[0] + sd1[1] * u_applied, sd2[0] + sd2[1] * u_applied]
         if not saturated:
-            self._adapt(s_value, [s1, s2], sdot_i, dt_s)
+            if smooth and v.adaptation == "lyapunov":
+                self._adapt_lyapunov_smooth(s_value, s1, s2, sdot_i[0], sdot_i[1], dt_s)
+            else:
+                self._adapt(s_value, [s1, s2], sdot_i, dt_s)
         self._u_prev = u_applied
         self._tau_prev_nm = tau_nm
-        den = ck2[0] * gain[0] + ck2[1] * gain[1]
+        den = ck2[0] * g1 + ck2[1] * g2
         return tau_nm, {
             "S": s_value,
             "S1": s1,
@@ -275,6 +277,27 @@ class FaiHsmc:
             for i, chain in enumerate(self._chains):
                 chain.start(errors[i][0], errors[i][1], edd[i][0] + edd[i][1] * self._u_prev)
         return self._chains
+
+    def _adapt_lyapunov_smooth(
+        self, s: float, s1: float, s2: float, sd1: float, sd2: float, dt_s: float
+    ) -> None:
+        """:meth:`_adapt` for the default variant (Lyapunov laws, boundary-layer ``sat``),
+        unrolled: the same operations in the same order."""
+        g = self.config.gains
+        boundary, mu_max, eta_max = g.sat_boundary, g.mu_max, g.eta_max
+        mu, eta = self._mu, self._eta
+        y = sd1 / boundary
+        sat1 = -1.0 if y < -1.0 else 1.0 if y > 1.0 else y
+        m = mu[0] + g.rho1 * s * sat1 * dt_s
+        n = eta[0] + g.kappa1 * s * s1 * dt_s
+        mu[0] = 0.0 if m < 0.0 else mu_max if m > mu_max else m
+        eta[0] = 0.0 if n < 0.0 else eta_max if n > eta_max else n
+        y = sd2 / boundary
+        sat2 = -1.0 if y < -1.0 else 1.0 if y > 1.0 else y
+        m = mu[1] + g.rho2 * s * sat2 * dt_s
+        n = eta[1] + g.kappa2 * s * s2 * dt_s
+        mu[1] = 0.0 if m < 0.0 else mu_max if m > mu_max else m
+        eta[1] = 0.0 if n < 0.0 else eta_max if n > eta_max else n
 
     def _adapt(self, s: float, s_i: list[float], sdot_i: list[float], dt_s: float) -> None:
         """Adaptive laws (eq. 28, or the form eq. 35 needs), projected onto bounded sets."""

@@ -71,6 +71,7 @@ class Dynamics:
         "_ft_prev",
         "terrain",
         "_kernel",
+        "_centre",
     )
 
     def __init__(self, params: PlantParams, terrain: Terrain) -> None:
@@ -94,6 +95,7 @@ class Dynamics:
         self._ft_prev = [0.0] * terrain.n_features
         self.terrain = terrain
         self._kernel: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._centre: tuple[State, tuple[float, float, float, float]] | None = None
         if kernel.enabled():  # the compiled transcription of advance (same numbers, ~30x faster)
             consts = np.zeros(kernel.N_CONSTS)
             for index, value in ((kernel.C_INV_M, self._inv_m), (kernel.C_INV_I1, self._inv_i1),
@@ -123,6 +125,9 @@ class Dynamics:
 
     def to_centre(self, s: State) -> tuple[float, float, float, float]:
         """CoM state to shell-centre ``(x, xd, z, zd)``."""
+        cached = self._centre
+        if cached is not None and cached[0] is s:  # computed by the kernel with the state
+            return cached[1]
         X, Xd, Z, Zd, _th, _thd, phi, phid, _tau = s
         e, sp, cp = self._e, math.sin(phi), math.cos(phi)
         return X - e * sp, Xd - e * cp * phid, Z + e * cp, Zd - e * sp * phid
@@ -137,9 +142,10 @@ class Dynamics:
         """
         if self._kernel is not None and kernel.advance_jit is not None:
             # floats always: another argument type would compile another specialisation
-            *state, fn_total = kernel.advance_jit(s, float(tau_target_nm), n, h, motor_alpha,
-                                                  *self._kernel)
-            return tuple(state), fn_total  # type: ignore[return-value]
+            state, fn_total, centre = kernel.advance_jit(s, float(tau_target_nm), n, h,
+                                                         motor_alpha, *self._kernel)
+            self._centre = (state, centre)  # to_centre(state) then costs a lookup
+            return state, fn_total
         return self._advance_py(s, tau_target_nm, n, h, motor_alpha)
 
     def _advance_py(

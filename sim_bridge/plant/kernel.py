@@ -96,8 +96,8 @@ def _contacts(cx: float, cz: float, lo: float, hi: float, inv_cell: float, n_cel
 
 
 def _advance(s: tuple[float, ...], tau_target_nm: float, n: int, h: float, motor_alpha: float,
-             fb: np.ndarray, ib: np.ndarray, work: np.ndarray) -> tuple[float, ...]:
-    """:meth:`Dynamics.advance`; returns the 9 state values and the last normal force."""
+             fb: np.ndarray, ib: np.ndarray, work: np.ndarray) -> tuple[Any, ...]:
+    """:meth:`Dynamics.advance`: ``(state, last normal force, shell centre (x, xd, z, zd))``."""
     # the packed tables (see pack()): few arguments, because numba's dispatch costs per argument
     n_cells, n_faces, n_verts, n_features, max_contacts = ib[0], ib[1], ib[2], ib[3], ib[4]
     o = 5
@@ -206,7 +206,11 @@ def _advance(s: tuple[float, ...], tau_target_nm: float, n: int, h: float, motor
         Z += h * Zd
         th += h * thd
         phi += h * phid
-    return (X, Xd, Z, Zd, th, thd, phi, phid, tau, fn_total)
+    # the shell centre of the new state, as Dynamics.to_centre computes it (for PlantState)
+    sp = math.sin(phi)
+    cp = math.cos(phi)
+    centre = (X - e * sp, Xd - e * cp * phid, Z + e * cp, Zd - e * sp * phid)
+    return (X, Xd, Z, Zd, th, thd, phi, phid, tau), fn_total, centre
 
 
 def pack(consts: np.ndarray, tables: tuple[Any, ...],
@@ -233,7 +237,7 @@ def warm_up(packed: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
 
 if _njit is not None:
     _contacts_jit = _njit(cache=True, nogil=True)(_contacts)
-    advance_jit: Callable[..., tuple[float, ...]] | None = _njit(cache=True, nogil=True)(_advance)
+    advance_jit: Callable[..., tuple[Any, ...]] | None = _njit(cache=True, nogil=True)(_advance)
 else:  # pragma: no cover
     _contacts_jit = _contacts
     advance_jit = None
