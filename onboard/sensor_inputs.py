@@ -7,6 +7,7 @@ run (which decodes the emulators' bytes itself), so both fuse exactly the same w
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from onboard.config import Mounting
@@ -18,6 +19,35 @@ from onboard.protocols.xbus import ImuSample
 # sigma of a fix by GGA quality when no GST came with it (m): none, single, DGPS, -, RTK fixed,
 # RTK float
 _SIGMA_BY_QUALITY_M = {1: 1.5, 2: 0.5, 4: 0.01, 5: 0.3}
+_DAY_S = 86400.0
+RTK_LAG_WINDOW_S = 10.0
+
+
+class ArrivalLag:
+    """How much later than the least-delayed epochs of the last ``window_s`` an epoch arrives
+    (s, >= 0), from ``received - utc`` of each GGA. A reader that fell behind (a starved
+    thread, a backed-up port) hands over old epochs as new ones; an old fix taken as current
+    moves the position by speed x delay (the simulated-hour soak: 1.9 m and 3.2 m at 1 m/s,
+    through a reacquisition reset). The window follows clock drift and outlives a step of the
+    receiver's clock by ``window_s`` at most."""
+
+    def __init__(self, window_s: float = RTK_LAG_WINDOW_S) -> None:
+        self.window_s = window_s
+        self._offsets: deque[tuple[float, float]] = deque()
+        self._last: float | None = None
+
+    def lag_s(self, received_at_s: float, utc_s: float | None) -> float:
+        if utc_s is None or not (math.isfinite(utc_s) and math.isfinite(received_at_s)):
+            return 0.0
+        offset = received_at_s - utc_s
+        if self._last is not None:  # continuous across UTC midnight
+            offset = self._last + math.remainder(offset - self._last, _DAY_S)
+        self._last = offset
+        window = self._offsets
+        window.append((received_at_s, offset))
+        while window[0][0] < received_at_s - self.window_s:
+            window.popleft()
+        return max(0.0, offset - min(o for _t, o in window))
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,6 +69,7 @@ class SensorInputs:
         self.mounting = mounting
         heading = math.radians(origin.heading_deg)
         self._forward = (math.cos(heading), math.sin(heading))  # (north, east) of local +x
+        self.rtk_lag = ArrivalLag()
 
     def encoder(self, t_s: float, pos_rad: float, vel_rad_s: float) -> None:
         """Drive 0's relative angle ``theta + phi`` (motor shaft, rad) and rate."""
@@ -74,9 +105,11 @@ class SensorInputs:
 
     def rtk(self, received_at_s: float, gga: Gga, vtg: Vtg | None, gst: Gst | None) -> None:
         """An RTK epoch received at ``received_at_s`` (vehicle time), measured ``rtk_delay_s``
-        earlier."""
+        earlier, or more if it came late (:class:`ArrivalLag`: then the estimator refers it
+        to its past or, too old, ignores it)."""
+        lag_s = self.rtk_lag.lag_s(received_at_s, gga.utc_time_s)
         point = self.rtk_point(gga, vtg, gst)
         if point is None:
             return
-        measured_at = received_at_s - self.mounting.rtk_delay_s
+        measured_at = received_at_s - self.mounting.rtk_delay_s - lag_s
         self.estimator.update_rtk(measured_at, point.x_m, point.speed_m_s, point.sigma_m)

@@ -1,8 +1,8 @@
 """CAN frame loss in both directions (``--can-drop-rate``) while driving at 1 m/s.
 
-"Tracking" is the speed 3 s after the command (the end of F-AIHSMC's catch-up overshoot; the
-same run without loss is at 1.075 m/s then, 0.98-1.08 m/s after) within 0.15 m/s of the
-setpoint and on average within 0.05. Measured (seed 3): at 1 % 0.98-1.12 m/s. At 10 %
+"Tracking" is the speed from 5 s after the command (after F-AIHSMC's catch-up overshoot,
+1.24 m/s at 1 s and 1.04-1.12 m/s at 3 s from run to run without loss) to 10 s within
+0.1 m/s of the setpoint and on average within 0.05. At 10 %
 three encoder estimates of one drive in a row are lost about once a second (p = 1e-3 per
 period and drive), which is the drive timeout (3 periods): the vehicle disarms ONCE with
 "Failsafe: drive N timeout", the drive goes IDLE and nothing re-arms by itself.
@@ -15,7 +15,9 @@ from typing import Any
 import numpy as np
 
 SPEED_M_S = 1.0
-SPEED_TOL_M_S = 0.15
+SPEED_TOL_M_S = 0.1
+SETTLE_S = 5.0
+END_S = 10.0
 MEAN_TOL_M_S = 0.05
 PERIOD_S = 1.0 / 500.0
 IDLE = 1.0  # ODrive AxisState.IDLE
@@ -31,10 +33,10 @@ def dropped(out: Any) -> str:
 def test_given_1_percent_frame_loss_then_the_speed_is_still_tracked(rig: Any) -> None:
     r = rig("--can-drop-rate", "0.01", "--seed", "3")
     r.drive(SPEED_M_S)
-    r.watch(8.0)
+    r.watch(END_S)
     out = r.finish()
     armed_s = out.armed_at()
-    speed = out.truth_window("xd_m_s", out.settled_at(), 8.0)
+    speed = out.truth_window("xd_m_s", out.settled_at(SETTLE_S), END_S)
     print(f"1 %: {dropped(out)}; speed {speed.min():.3f}..{speed.max():.3f} m/s, mean "
           f"{speed.mean():.3f}")
     assert out.armed_changes() == [(armed_s, True)], out.seen.texts
@@ -53,7 +55,7 @@ def test_given_10_percent_frame_loss_then_it_tracks_or_disarms_once_with_a_reaso
     def disarmed(seen: Any) -> bool:
         return any(not armed for _t, armed, _m in seen.heartbeats[-3:])
 
-    seen = r.watch(8.0, stop=disarmed)
+    seen = r.watch(END_S, stop=disarmed)
     r.watch(seen.t_s + 1.0)  # nothing re-arms
     out = r.finish()
     changes = out.armed_changes()
@@ -63,7 +65,7 @@ def test_given_10_percent_frame_loss_then_it_tracks_or_disarms_once_with_a_reaso
     assert 0.07 < core["tx_dropped"] / (core["tx_frames"] + core["tx_dropped"]) < 0.13
     assert changes[0][1]  # it armed
     if len(changes) == 1:  # kept going: it must still track
-        speed = out.truth_window("xd_m_s", out.settled_at(), 8.0)
+        speed = out.truth_window("xd_m_s", out.settled_at(SETTLE_S), END_S)
         assert np.abs(speed - SPEED_M_S).max() < SPEED_TOL_M_S
     else:
         assert len(changes) == 2, changes  # one disarm, no storm

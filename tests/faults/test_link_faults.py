@@ -58,6 +58,7 @@ def test_given_the_simulator_dies_then_the_vehicle_disarms_reports_and_a_restart
     beats = len(r.seen.heartbeats)
     r.watch(1e9, timeout_s=2.5)  # vehicle time stops; the link must not
     refused = r.command(ARM, 1.0)
+    r.watch(1e9, timeout_s=0.7)  # its PreArm STATUSTEXT follows the ACK
     texts = [text for _t, text in r.seen.texts]
     after = r.seen.heartbeats[beats:]
     print(f"simulator killed: texts {texts[-3:]}, {len(after)} heartbeats in 3 s wall, "

@@ -53,7 +53,10 @@ def test_unsigned_command_is_refused_and_counted(signed_link, vehicle) -> None:
     assert ack.result == M.MAV_RESULT_DENIED
     assert vehicle.called("arm") == []
     assert endpoint.stats()["refused_unsigned"] == 1
-    assert gcs.recv("STATUSTEXT", 2.0).text == "Signing: refused 1 unsigned, 0 bad, 0 replayed"
+    # queued at the refusal, so it may come before the ACK that command() waited for (pymavlink
+    # keeps the last message of each type it skipped)
+    text = gcs.recv("STATUSTEXT", 1.0) or gcs.conn.messages.get("STATUSTEXT")
+    assert text is not None and text.text == "Signing: refused 1 unsigned, 0 bad, 0 replayed"
     gcs.mav.param_set_send(1, 1, b"FAI_K1", 5.0, M.MAV_PARAM_TYPE_REAL32)
     gcs.mav.mission_count_send(1, 1, 2, 0)
     assert gcs.recv("MISSION_ACK").type == M.MAV_MISSION_DENIED
