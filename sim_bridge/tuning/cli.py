@@ -20,9 +20,10 @@ hsmc ~8 min and fai-hsmc ~10 min shared, 3-5 min idle."""
 
 COST_HELP = (
     "Cost (the same for every controller; sim_bridge/tuning/cost.py): over experiments 1-3 "
-    "(desk, paper course, ideal sensing, 500 Hz) the sum of t_r/5 s (stage 1; not converged = "
+    "(desk, paper course, ideal sensing, 500 Hz) and experiments 2 and 3 on two perturbed "
+    "robots (plant-family samples of seed 1), the sum of t_r/5 s (stage 1; not converged = "
     "2x the stage length) + e_x RMSE stage 1/1 m + e_x RMSE stage 2/0.3 m + e_phi RMSE/0.2 rad + "
-    "tau TV/6 N m/s; a lost robot costs 100-200 per experiment, refused gains 1000."
+    "tau TV/6 N m/s; a lost robot costs 100-200 per run, refused gains 1000."
 )
 
 
@@ -50,6 +51,9 @@ def add_tune_parser(sub: Any, controllers: Iterable[str] | Container[str]) -> No
                         "band, which has no parameter, at its default")
     p.add_argument("--convert", metavar="GAINS.toml",
                    help="no tuning: convert this gains file to --out-parm and exit")
+    p.add_argument("--fractional-only", action="store_true",
+                   help="fai-hsmc: search alpha in [0.5, 0.95] only, never the integer law (does "
+                        "a fractional configuration beat the best alpha = 1 one?)")
     p.add_argument("--workers", type=int,
                    help="local worker processes (default: every core)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -147,7 +151,8 @@ def _tune(args: argparse.Namespace) -> int:
 
     try:
         result = tune(args.controller, budget=args.budget, seed=args.seed, backend=backend,
-                      onboard=bool(args.out_parm), progress=progress)
+                      onboard=bool(args.out_parm), fractional_only=args.fractional_only,
+                      progress=progress)
     finally:
         if bar is not None:
             bar.close()

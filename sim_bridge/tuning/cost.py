@@ -2,7 +2,12 @@
 
 A candidate (controller, preset, settings) runs experiments 1-3 of the paper (``x_d = v t`` at
 3 / 3.5 / 4 m/s from rest, 20 s, on the paper course with D1-D3) on the desk with ideal sensing
-at 500 Hz. Each experiment adds the sum of five normalised indicators::
+at 500 Hz, and then experiments 2 and 3 once more each on a PERTURBED robot: samples 0 and 1 of
+the robustness study's plant family (masses and inertias +-10 %, rolling resistance x0.5-x2,
+course heights +-50 %; ``sim_bridge.robustness_sampling``) drawn with base seed
+``PERTURBED_SEED`` = 1, so the study's own samples (seed 0) stay out of sample. Without them the
+optimiser found gains that win on the nominal robot and roll the pendulum over at start-up on
+half of the +-10 % robots. Each of the five runs adds the sum of five normalised indicators::
 
     t_r / 5 s                  stage-1 convergence time (band 0.05 m held 1 s); a run that does
                                not converge counts 2 x the stage-1 length (20 / 24 / 22.5 s)
@@ -12,13 +17,13 @@ at 500 Hz. Each experiment adds the sum of five normalised indicators::
   + tau TV / 6 N m/s           (tau_tv_nm_per_s, total torque variation per second: chattering)
 
 The normalisers are the (rounded) geometric means of the four default presets, so each term is
-O(1) for them: the presets cost 12.8-13.1 (HSMC, AHSMC, PID) and 32 (F-AIHSMC, alpha = 1,
-whose stage-2 e_x RMSE is 1.4-2.1 m). A LOST robot (pendulum past 150 deg, a non-finite state,
-or abandoned once ``|e_x| > 25 m``; the paper's worst e_x-max is 4.6 m) costs
-``100 (2 - t_lost / 20 s)`` for that experiment (100-200: surviving longer is still better, so
-the optimiser has a slope to follow), and the remaining experiments of a lost candidate are not
-run and cost 200 each (the hardest, 4 m/s, runs first). Gains the controller refuses to build
-cost 1000. Lower is better.
+O(1) for them: the presets cost 22.0-22.8 (HSMC, AHSMC, PID) and 63.3 (F-AIHSMC, alpha = 1,
+whose stage-2 e_x RMSE is 1.4-2.1 m and which does not converge on either perturbed robot).
+A LOST robot (pendulum past 150 deg, a non-finite state, or abandoned once ``|e_x| > 25 m``;
+the paper's worst e_x-max is 4.6 m) costs ``100 (2 - t_lost / 20 s)`` for that run (100-200:
+surviving longer is still better, so the optimiser has a slope to follow), and the remaining
+runs of a lost candidate are not run and cost 200 each (the hardest, 4 m/s, runs first; the
+perturbed runs last). Gains the controller refuses to build cost 1000. Lower is better.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from onboard.control.registry import make_controller
 from onboard.errors import ConfigError
 from onboard.msgs import PlanarState, Reference
 from sim_bridge.desk import DeskSetup, run_experiment
+from sim_bridge.robustness_sampling import Sample, draw_samples
 from sim_bridge.tuning.space import Space
 
 T_R_NORM_S = 5.0
@@ -47,16 +53,19 @@ LOST_PENALTY = 100.0
 SKIPPED_COST = 2.0 * LOST_PENALTY
 INVALID_COST = 1000.0
 ABANDON_EX_M = 25.0
+PERTURBED_SEED = 1
 
 TERMS = ("t_r", "ex1", "ex2", "ephi", "tau_tv")
 
 
 @dataclass(frozen=True, slots=True)
 class CostSpec:
-    """Where the cost is measured. ``experiments`` is an internal test hook (the CLI always
-    uses all three); it is run hardest (fastest) first."""
+    """Where the cost is measured. ``experiments`` and ``perturbed`` are internal test hooks
+    (the CLI always uses the defaults); experiments run hardest (fastest) first, then each
+    ``(experiment, sample index)`` of ``perturbed`` on that plant-family sample."""
 
     experiments: tuple[int, ...] = (1, 2, 3)
+    perturbed: tuple[tuple[int, int], ...] = ((2, 0), (3, 1))
     course: str = "paper"
     rate_hz: float = 500.0
 
@@ -75,7 +84,8 @@ class Evaluation:
 
     cost: float
     settings: dict[str, Any]
-    experiments: dict[int, dict[str, Any]]
+    experiments: dict[int | str, dict[str, Any]]
+    """Per nominal experiment (its number) and per perturbed run (``"2 perturbed #0"``)."""
     error: str | None = None
     cpu_s: float = 0.0
     """Processor time the evaluation took in its worker (benchmarks)."""
@@ -159,24 +169,38 @@ def run_candidate(
     except (ConfigError, ValueError, ArithmeticError) as exc:
         return Evaluation(INVALID_COST, settings, {}, error=f"refused: {exc}")
     order = sorted(spec.experiments, key=lambda n: -EXPERIMENTS[n].speed_mps)
-    results: dict[int, dict[str, Any]] = {}
+    samples = _perturbed_samples(spec)
+    runs: list[tuple[int | str, int, Sample | None]] = [(n, n, None) for n in order]
+    runs += [(f"{n} perturbed #{i}", n, samples[i]) for n, i in spec.perturbed]
+    results: dict[int | str, dict[str, Any]] = {}
     lost = False
-    for number in order:
+    for key, number, sample in runs:
         if lost:
-            results[number] = {"lost": True, "skipped": True, "cost": SKIPPED_COST}
+            results[key] = {"lost": True, "skipped": True, "cost": SKIPPED_COST}
             continue
-        results[number] = _one_experiment(controller, settings, preset, spec, number)
-        lost = bool(results[number]["lost"])
+        results[key] = _one_experiment(controller, settings, preset, spec, number, sample)
+        lost = bool(results[key]["lost"])
     total = sum(float(entry["cost"]) for entry in results.values())
-    return Evaluation(total, settings, {n: results[n] for n in sorted(results)})
+    ordered = [*sorted(spec.experiments), *(key for key, _, _ in runs[len(order):])]
+    return Evaluation(total, settings, {key: results[key] for key in ordered})
+
+
+def _perturbed_samples(spec: CostSpec) -> list[Sample]:
+    """The plant-family samples ``spec.perturbed`` names (indexes into base seed 1's draws)."""
+    count = max((i for _, i in spec.perturbed), default=-1) + 1
+    return draw_samples(PERTURBED_SEED, count) if count else []
 
 
 def _one_experiment(
-    controller: str, settings: Mapping[str, Any], preset: str, spec: CostSpec, number: int
+    controller: str, settings: Mapping[str, Any], preset: str, spec: CostSpec, number: int,
+    sample: Sample | None = None,
 ) -> dict[str, Any]:
-    """Indicators, terms and cost of one experiment (``lost`` says whether the robot was)."""
+    """Indicators, terms and cost of one experiment on the nominal robot or on ``sample``
+    (``lost`` says whether the robot was)."""
     guard = _Guard(make_controller(controller, preset=preset, settings=settings))
     setup = DeskSetup(experiment=number, course=spec.course, rate_hz=spec.rate_hz)
+    if sample is not None:
+        setup = replace(setup, plant_params=sample.plant(), height_scale=sample.height_scale)
     duration_s = EXPERIMENTS[number].duration_s
     try:
         report = run_experiment(guard, setup).report

@@ -148,12 +148,14 @@ def tune(
     backend: Backend,
     spec: CostSpec | None = None,
     onboard: bool = False,
+    fractional_only: bool = False,
     progress: Progress | None = None,
 ) -> TuneResult:
-    """Tune ``controller`` with exactly ``budget`` cost evaluations (module docstring)."""
+    """Tune ``controller`` with exactly ``budget`` cost evaluations (module docstring);
+    ``onboard`` and ``fractional_only`` as in :func:`search_space`."""
     if budget < 1:
         raise ValueError(f"the budget must be at least 1 evaluation, got {budget}")
-    space = search_space(controller, onboard=onboard)
+    space = search_space(controller, onboard=onboard, fractional_only=fractional_only)
     problem = Problem(space, spec or CostSpec())
     size = population_size(budget, len(space.dims))
     mapper = BudgetedMap(problem, backend, budget, progress)

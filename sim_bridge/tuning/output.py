@@ -26,6 +26,7 @@ from onboard.errors import ConfigError
 from onboard.params import ParamStore, format_value
 from sim_bridge.tuning.cost import TERMS
 from sim_bridge.tuning.driver import TuneResult
+from sim_bridge.tuning.space import ALPHA_INTEGER_FROM, Space
 
 _VARIANT_FIELDS = frozenset(FaiHsmcVariant.__dataclass_fields__)
 
@@ -73,8 +74,9 @@ def _fmt(value: Any) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
-def indicator_lines(experiments: Mapping[int, Mapping[str, Any]]) -> list[str]:
-    """One line per experiment: cost, the indicators the cost reads."""
+def indicator_lines(experiments: Mapping[int | str, Mapping[str, Any]]) -> list[str]:
+    """One line per run (nominal experiments, then perturbed robots): cost, the indicators the
+    cost reads."""
     lines = []
     for number, e in experiments.items():
         if e.get("skipped") or e.get("abandoned") or "t_r_s" not in e:
@@ -90,6 +92,13 @@ def indicator_lines(experiments: Mapping[int, Mapping[str, Any]]) -> list[str]:
     return lines
 
 
+def _alpha_note(space: Space) -> str:
+    alpha = next((d for d in space.dims if d.name == "alpha"), None)
+    if alpha is None or alpha.high >= ALPHA_INTEGER_FROM:
+        return ""
+    return f" (fractional only: alpha {alpha.low:g}-{alpha.high:g})"
+
+
 def gains_toml(result: TuneResult, *, date: str | None = None) -> str:
     """The gains file of ``result``'s best candidate (module docstring)."""
     best, base = result.best.evaluation, result.baseline.evaluation
@@ -100,9 +109,9 @@ def gains_toml(result: TuneResult, *, date: str | None = None) -> str:
         f"{result.evaluations} evaluations, seed {result.seed}, {result.backend} backend with "
         f"{result.workers} workers, {result.wall_s:.0f} s",
         f"cost {best.cost:.6g} (preset {result.preset}: {base.cost:.6g}); cost = sum over "
-        f"experiments 1-3 of {' + '.join(TERMS)} (sim_bridge/tuning/cost.py)",
+        f"experiments 1-3 and 2-3 perturbed of {' + '.join(TERMS)} (sim_bridge/tuning/cost.py)",
         f"searched ({len(result.space.dims)} dims, sim_bridge/tuning/space.py): "
-        + ", ".join(result.space.names),
+        + ", ".join(result.space.names) + _alpha_note(result.space),
         "indicators of these gains (stage 1 / stage 2; desk, paper course, ideal sensing, 500 Hz):",
         *("  " + line for line in indicator_lines(best.experiments)),
     ]

@@ -54,6 +54,8 @@ SIGNIFICANT_DIGITS = 6
 ALPHA_INTEGER_FROM = 0.97
 """Decoded ``alpha`` at or above this is run as the integer law ``alpha = 1``."""
 ALPHA_COORD_MAX = 1.03
+FRACTIONAL_ALPHA_MAX = 0.95
+"""``alpha``'s upper bound in a fractional-only search (below ``ALPHA_INTEGER_FROM``)."""
 RATE_HZ = 500.0
 OUSTALOUP_W_HIGH_MAX_RAD_S = 2.0 * math.pi * RATE_HZ
 FRACTIONAL_CHOICES = ("cfe", "oustaloup")
@@ -136,9 +138,12 @@ class Space:
         return self.finish(self, self.values(coords))
 
     def preset_coords(self) -> np.ndarray:
-        """The coordinates of the preset itself (decoding them gives the preset back)."""
+        """The coordinates of the preset itself (decoding them gives the preset back), clipped
+        into the bounds (a fractional-only search starting from an alpha = 1 preset)."""
         values = _preset_values(self.controller, self.preset)
-        return np.array([d.to_coord(values[d.name]) for d in self.dims])
+        coords = np.array([d.to_coord(values[d.name]) for d in self.dims])
+        lows, highs = zip(*self.bounds(), strict=True)
+        return np.clip(coords, lows, highs)
 
 
 # --- finishing: decoded values -> settings -------------------------------------------------------
@@ -253,14 +258,22 @@ _DIMS: Mapping[str, tuple[tuple[Dim, ...], Finish]] = {
 }
 
 
-def search_space(controller: str, *, onboard: bool = False) -> Space:
+def search_space(controller: str, *, onboard: bool = False,
+                 fractional_only: bool = False) -> Space:
     """The search space of ``controller`` (module docstring); ``onboard`` drops dimensions that
-    have no onboard parameter (the Oustaloup band), so the result converts to parameters."""
+    have no onboard parameter (the Oustaloup band), so the result converts to parameters;
+    ``fractional_only`` (F-AIHSMC) searches ``alpha`` in [0.5, 0.95] only, never the integer
+    law."""
     if controller not in CONTROLLER_NAMES:
         raise ControllerConfigError(
             f"unknown controller {controller!r}: choose from {', '.join(CONTROLLER_NAMES)}"
         )
     dims, finish = _DIMS[controller]
+    if fractional_only:
+        if controller != "fai-hsmc":
+            raise ControllerConfigError(f"--fractional-only is for fai-hsmc, not {controller}")
+        dims = tuple(Dim("alpha", 0.5, FRACTIONAL_ALPHA_MAX, "linear") if d.name == "alpha"
+                     else d for d in dims)
     if onboard:
         dims = tuple(d for d in dims if d.onboard)
     return Space(controller, dims, finish)

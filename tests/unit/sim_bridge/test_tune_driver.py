@@ -13,7 +13,7 @@ from sim_bridge.tuning.cost import INVALID_COST, CostSpec, Problem, run_candidat
 from sim_bridge.tuning.driver import TuneResult, evaluate_coords, initial_population, tune
 from sim_bridge.tuning.space import search_space
 
-SHORT = CostSpec(experiments=(1,))
+SHORT = CostSpec(experiments=(1,), perturbed=())
 
 
 @pytest.fixture(scope="module")

@@ -123,3 +123,16 @@ def test_a_setting_without_a_parameter_is_refused_with_one_line() -> None:
         params_from_settings("hsmc", {"nonsense": 1.0})
     assert "\n" not in str(info.value)
     assert math.isfinite(params_from_settings("pid", {"kx_per_s": 2.0})["PID_KX"])
+
+
+def test_a_fractional_only_space_never_decodes_to_the_integer_law() -> None:
+    space = search_space("fai-hsmc", fractional_only=True)
+    alpha = space.names.index("alpha")
+    lows, highs = zip(*space.bounds(), strict=True)
+    assert highs[alpha] < ALPHA_INTEGER_FROM
+    start = space.preset_coords()  # the alpha = 1 default, clipped into the bounds
+    assert np.all(start >= lows) and np.all(start <= highs)
+    for coords in initial_population(space, 20, seed=0):
+        assert 0.5 <= space.decode(coords)["alpha"] < 1.0
+    with pytest.raises(ConfigError, match="fai-hsmc"):
+        search_space("hsmc", fractional_only=True)
