@@ -1,8 +1,10 @@
 """``spherepilot-sim ablate``: F-AIHSMC with one ingredient changed at a time.
 
-The base is the default preset (alpha = 1 and the four corrections of paper-notes section 9) or
-a gains file; each variant changes one :class:`~onboard.control.faihsmc.FaiHsmcVariant` field or
-gain, except ``paper-printed`` (the paper's law and gains exactly as printed). Every variant runs
+The base is the default preset (the tuned gains of ``docs/gains/fai-hsmc.toml``, alpha = 1 and
+the four corrections of paper-notes section 9) or a gains file; each variant changes one
+:class:`~onboard.control.faihsmc.FaiHsmcVariant` field or gain, except ``paper-alpha1`` (the
+paper's gains at alpha = 1, the default before tuning) and ``paper-printed`` (the paper's law
+and gains exactly as printed). Every variant runs
 the paper's experiments on the desk (ideal sensing, paper course, 500 Hz); the table gives its
 indicator deltas against the base (+ = higher = worse), convergence and loss.
 """
@@ -54,6 +56,8 @@ VARIANTS: tuple[Variant, ...] = (
             (("torque_solve", "previous"),)),
     Variant("balance-rolling", "balance angle without drag", (("balance", "rolling"),)),
     Variant("balance-printed", "balance angle as printed (eq. 13)", (("balance", "printed"),)),
+    Variant("paper-alpha1", "the paper's gains at alpha = 1, corrected law (preset paper-alpha1)",
+            preset="paper-alpha1"),
     Variant("paper-printed", "the paper's gains (alpha = 0.65, CFE-3) and law as printed",
             preset="paper-printed"),
 )

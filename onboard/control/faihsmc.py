@@ -95,9 +95,16 @@ class FaiHsmcConfig:
 
 
 PRESETS: dict[str, FaiHsmcConfig] = {
-    # The paper's gains with alpha = 1 and the four corrections: the configuration that converges
-    # (paper-notes section 9) until tuning finds a fractional one that does better.
-    "default": FaiHsmcConfig(FaiHsmcGains(alpha=1.0), FaiHsmcVariant()),
+    # Tuned (docs/gains/fai-hsmc.toml: spherepilot-sim tune, budget 200, seed 0, from
+    # paper-alpha1; docs/results.md section 0): alpha = 1 and the four corrections. Cost 26.4
+    # against paper-alpha1's 63.3; converges on every robot of the plant family at 3-4 m/s.
+    "default": FaiHsmcConfig(FaiHsmcGains(
+        k1=0.969454, k2=2.98991, c1=33.5047, c2=9.89664, eps1=27.2588, eps2=5.04872,
+        rho1=3.7612, rho2=62.486, kappa1=12.7171, kappa2=96.4305, alpha=1.0,
+        sat_boundary=0.0330667), FaiHsmcVariant()),
+    # The paper's gains with alpha = 1 and the four corrections (paper-notes section 9): the
+    # default before tuning.
+    "paper-alpha1": FaiHsmcConfig(FaiHsmcGains(alpha=1.0), FaiHsmcVariant()),
     # The paper's exact parameters (alpha = 0.65, CFE order 3) with the corrected law.
     "paper": FaiHsmcConfig(FaiHsmcGains(), FaiHsmcVariant()),
     # The paper's exact parameters and the law exactly as printed.

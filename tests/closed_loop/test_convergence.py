@@ -25,11 +25,12 @@ def test_given_flat_course_when_experiment_1_then_every_controller_converges_in_
 
 
 @pytest.mark.parametrize("experiment", [1, 2, 3])
-def test_given_paper_course_when_default_fai_hsmc_then_stage_1_converges_with_bounded_torque(
+def test_given_paper_course_when_paper_gains_at_alpha_1_then_stage_1_converges_in_8_to_9_s(
     experiment: int,
 ) -> None:
     """The independent prototype of paper-notes section 9 found t_r 8.3 / 8.4 / 8.6 s."""
-    run = run_experiment(make_controller("fai-hsmc"), DeskSetup(experiment=experiment))
+    run = run_experiment(make_controller("fai-hsmc", preset="paper-alpha1"),
+                         DeskSetup(experiment=experiment))
     report = run.report
     assert not run.lost
     assert report["converged"] is True
@@ -49,3 +50,16 @@ def test_given_the_papers_parameters_when_run_then_the_outcome_is_reported(prese
     assert report["stage1"]["ex_max_m"] is not None
     if preset == "paper-printed":
         assert report["tau_tv_nm_per_s"] > 1000.0  # bang-bang: u_k ~ -lambda u_(k-1)
+
+
+@pytest.mark.parametrize("experiment", [1, 2, 3])
+def test_given_paper_course_when_default_fai_hsmc_then_it_converges_sooner_than_the_papers_gains(
+    experiment: int,
+) -> None:
+    """The default is the tuned set (docs/gains/fai-hsmc.toml, docs/results.md section 0)."""
+    tuned = run_experiment(make_controller("fai-hsmc"), DeskSetup(experiment=experiment))
+    paper = run_experiment(make_controller("fai-hsmc", preset="paper-alpha1"),
+                           DeskSetup(experiment=experiment))
+    assert not tuned.lost and tuned.report["converged"] is True
+    assert tuned.report["stage1"]["t_r_s"] < paper.report["stage1"]["t_r_s"]
+    assert tuned.report["tau_max_nm"] <= 8.0

@@ -115,8 +115,8 @@ def test_given_a_simulated_robot_then_the_cli_reads_tunes_arms_and_drives_it(
     assert set(status["battery"]) == {"voltage_v", "current_a", "remaining_pct"}
     assert "tau_nm" in status["controller"] and isinstance(status["statustexts"], list)
 
-    assert robot.json("params", "get", "FAI_K1")["value"] == 0.697
-    assert robot.ok("params", "set", "FAI_K1", "0.8").stdout.strip() == "FAI_K1  0.697 -> 0.8"
+    assert robot.json("params", "get", "FAI_K1")["value"] == 0.969454
+    assert robot.ok("params", "set", "FAI_K1", "0.8").stdout.strip() == "FAI_K1  0.969454 -> 0.8"
     assert robot.json("params", "get", "FAI_K1")["value"] == 0.8
     refused = robot.gcs("params", "set", "FAI_K1", "-5")
     assert refused.returncode == 1 and refused.stdout == ""

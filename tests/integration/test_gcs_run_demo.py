@@ -28,9 +28,10 @@ MAVLOGDUMP = Path(sys.executable).with_name("mavlogdump.py")
 # also reach the estimator through real ptys and a CAN hub, so they are fused a tick or two
 # later than on the desk and the noise realisation drifts apart after the first ticks. The 5 cm
 # band crossing therefore moves by a couple of sample periods plus the estimator's error on a
-# slowly shrinking e_x (1 cm of e_x is ~0.2 s of crossing on the F-AIHSMC's final approach):
-# 1 s on t_r, measured 0.45 s (9.40 against 8.95 s for seed 0), against a seed-to-seed spread of
-# 7.4-9.7 s. Peaks are missed between samples and biased by the estimate (RTK noise ~1-2 cm,
+# slowly shrinking e_x: 1 s on t_r. Measured with the default (tuned) F-AIHSMC: 5.82-5.83 s in
+# three demos against 5.75 s on the desk for seed 0; the desk's seed-to-seed spread is 5.5-6.0 s
+# (seeds 0-11, all converge) and stage 1 ends at 10 s. With the paper's gains (paper-alpha1) the
+# demo crossed at 9.2-9.7 s, so close to the end of stage 1 that a CI run missed it. Peaks are missed between samples and biased by the estimate (RTK noise ~1-2 cm,
 # estimator lag at the start transient): 0.3 m on ex_max.
 T_R_TOL_S = 1.0
 EX_MAX_TOL_M = 0.3

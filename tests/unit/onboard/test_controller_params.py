@@ -105,7 +105,7 @@ def test_given_fai_k1_minus_5_then_it_is_refused_and_unchanged() -> None:
     s = store()
     before = s.get("FAI_K1")
     result = s.set("FAI_K1", -5.0)
-    assert not result.accepted and result.value == before == 0.697
+    assert not result.accepted and result.value == before
     assert s.get("FAI_K1") == before
     assert not s.set("FAI_ALPHA", 0.0).accepted and not s.set("FAI_ALPHA", 1.2).accepted
     assert not s.set("CTL_TYPE", 4).accepted and not s.set("CTL_TYPE", 1.5).accepted

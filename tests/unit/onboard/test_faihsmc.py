@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -10,7 +11,6 @@ from onboard.control.faihsmc import (
     PRESETS,
     PRINTED_VARIANT,
     FaiHsmc,
-    FaiHsmcGains,
     _solve,
     config_with,
 )
@@ -28,11 +28,12 @@ def test_given_paper_preset_then_it_holds_the_papers_exact_parameters() -> None:
     assert (gains.rho1, gains.rho2, gains.kappa1, gains.kappa2) == (17.3, 21.8, 12.2, 14.9)
     assert gains.alpha == 0.65
     assert PRESETS["default"].gains.alpha == 1.0
+    assert PRESETS["paper-alpha1"].gains == replace(gains, alpha=1.0)
     assert PRESETS["paper-printed"].variant == PRINTED_VARIANT
 
 
 def test_given_rest_when_stepping_then_denominator_is_about_134() -> None:
-    _, diag = FaiHsmc(PRESETS["default"]).step(REST, Reference(0.0, 0.0), DT_S)
+    _, diag = FaiHsmc(PRESETS["paper-alpha1"]).step(REST, Reference(0.0, 0.0), DT_S)
     assert diag["den"] == pytest.approx(134.0, abs=1.0)
 
 
@@ -81,7 +82,7 @@ def test_given_bad_alpha_or_setting_then_clear_errors() -> None:
 def test_given_config_with_then_gain_and_variant_fields_are_replaced() -> None:
     config = config_with(PRESETS["default"], k1=0.8, fractional="oustaloup")
     assert config.gains.k1 == 0.8 and config.variant.fractional == "oustaloup"
-    assert PRESETS["default"].gains.k1 == FaiHsmcGains().k1
+    assert PRESETS["default"].gains.k1 == 0.969454  # unchanged
 
 
 @pytest.mark.parametrize("variant", ["drag", "rolling", "printed"])
