@@ -72,6 +72,11 @@ def gains_from_dir(controller: str, gains_dir: str | None) -> Gains:
     path = os.path.join(gains_dir, f"{controller}.toml")
     if not os.path.isfile(path):
         return Gains()
+    return gains_file(path, controller)
+
+
+def gains_file(path: str, controller: str) -> Gains:
+    """The gains file at ``path``; ``ValueError`` if it names another controller."""
     loaded = load_gains_file(path)
     if loaded.controller != controller:
         raise ValueError(f"gains file {path} is for {loaded.controller}, not {controller}")

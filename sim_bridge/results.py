@@ -58,6 +58,8 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     from ground.analysis.plots_sweep import plot_speed_sweep
     from sim_bridge import study_ablate as ablate
     from sim_bridge import study_compare as compare
+    from sim_bridge.desk_grid import gains_file
+    from sim_bridge.results_tuning import FRACTIONAL_FILE, tuning_document
     from sim_bridge.study_common import controller_gains
     from sim_bridge.study_robustness import run_robustness
 
@@ -65,6 +67,10 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     gains_dir = str(out.gains_dir) if out.gains_dir.is_dir() else None
     controllers = ("fai-hsmc", "ahsmc", "hsmc", "pid")
     gains = controller_gains(controllers, gains_dir)  # read once: the same for every study
+    fractional = out.gains_dir / FRACTIONAL_FILE
+    tuning = tuning_document(gains, workers or 1, gains_file(str(fractional), "fai-hsmc")
+                             if fractional.is_file() else None)
+    _stage("tuning costs", started)
     cmp_run = compare.run_compare(size.experiments, controllers, gains=gains,
                                   workers=workers, keep_traces=True, quiet=False)
     cmp_doc = compare.compare_document(cmp_run)
@@ -86,7 +92,7 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     _stage("robustness", started)
     return {"compare": cmp_doc, "compare_text": cmp_text, "gains": dict(
                 (n, g.source) for n, g in cmp_run.gains.items()),
-            "ablate": abl_doc, "robustness": rob, "figures": figures,
+            "ablate": abl_doc, "robustness": rob, "tuning": tuning, "figures": figures,
             "wall_s": time.perf_counter() - started, "size": size}
 
 

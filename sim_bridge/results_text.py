@@ -13,6 +13,7 @@ from typing import Any
 
 from sim_bridge import results_findings as find
 from sim_bridge.desk import experiment_at_speed
+from sim_bridge.results_tuning import tuning_findings, tuning_table
 from sim_bridge.results_verdicts import verdicts
 
 COMMAND = "make results"  # runs python -m sim_bridge.results
@@ -22,15 +23,17 @@ WHY = """\
   which of them cost convergence or the robot (paper-notes section 9 explains each).
 - **The fractional operator.** The paper's alpha = 0.65 with the order-3 CFE is nearly a
   constant gain below its narrow band, so `D^-alpha` gives no true integral action (paper-notes
-  section 4); the default preset therefore runs alpha = 1. The `*-0.65` ablation rows show what
-  each realisation of alpha = 0.65 does with the paper's gains.
+  section 4); the default preset therefore runs alpha = 1, and tuning with alpha searched in
+  [0.5, 1] (section 0) keeps it there. The `*-0.65` ablation rows show what each realisation of
+  alpha = 0.65 does with the base's gains.
 - **The baselines are reconstructions.** AHSMC and HSMC are not specified in the paper (its
   refs. [20]-[22] were not found); ours follow the closest public source (paper-notes
   section 5), with gains chosen for this plant, and PID is ours. A ranking here is a statement
   about these controllers, not about the paper's.
 - **Gains.** The paper's gains were tuned on the real robot by pattern search; in simulation
-  they are a starting point. A fair ranking needs every controller tuned with the same budget
-  (`spherepilot-sim tune`, then regenerate with the files in `docs/gains/`).
+  they are a starting point. Every controller here runs gains tuned with the same cost and
+  budget (section 0, `docs/gains/`); the paper's own F-AIHSMC gains are the `paper-alpha1`
+  ablation row.
 - **The course and the measurements.** Feature heights, the sponge and the contact law are
   estimates (paper-notes sections 6-7): at these speeds the sphere leaves the ground over the
   ramps, and the assumed ramp height decides how hard it lands. The paper averaged repeated
@@ -97,6 +100,20 @@ def _robustness(data: Mapping[str, Any], md_dir: Path) -> str:
     return "\n\n".join(parts)
 
 
+def _tuning(data: Mapping[str, Any]) -> str:
+    doc = data.get("tuning", {})
+    return ("## 0. Tuning: the tuned gains against the presets, and the defaults\n\n"
+            "`spherepilot-sim tune --controller NAME --out docs/gains/NAME.toml` (default "
+            "budget, seed 0) for each controller, the same cost for all "
+            "(`sim_bridge/tuning/cost.py`: experiments 1-3 on the nominal robot and experiments "
+            "2-3 on two perturbed robots; lower is better), both gain sets costed again by "
+            "this generator. A tuned set that beats the starting preset becomes the "
+            "controller's built-in default only for F-AIHSMC (the paper's controller); the "
+            "baselines keep their presets as defaults and the studies below use the files.\n\n"
+            + _bullets(tuning_findings(doc) or ["No tuned gains files."]) + "\n\n"
+            + _code(tuning_table(doc)))
+
+
 def results_markdown(data: Mapping[str, Any], md_dir: Path) -> str:
     """The whole of ``docs/results.md``; figure links relative to ``md_dir``."""
     from sim_bridge.study_ablate import ablation_table
@@ -116,6 +133,7 @@ def results_markdown(data: Mapping[str, Any], md_dir: Path) -> str:
         + _bullets(find.ablation_findings(ablate)),
         "Robustness:\n\n" + _bullets(find.robustness_findings(data["robustness"]) + [
             line for line in [find.sensing_finding(data["robustness"])] if line]),
+        _tuning(data),
         "## 1-2. Tables 2-5: our indicators beside the published ones\n\n"
         "`paper` columns are the published values (Tables 2-4; PID has none). Table 5's paper "
         "lines are recomputed from Tables 2-4 with the same formula.\n\n"

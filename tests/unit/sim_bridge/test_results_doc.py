@@ -27,5 +27,24 @@ def test_a_tiny_run_gives_a_document_with_its_figures_and_its_numbers(tmp_path: 
     assert f"F-AIHSMC stage 1: t_r {t_r:.3g} s (paper 7.21)" in text
     assert "Robustness, plant family (1 samples per cell)" in text
     assert "## 4. Robustness" in text and "noise family" not in text.split("## 4.")[1]
+    assert "## 0. Tuning" in text and "No tuned gains files." in text
     save_data(data, tmp_path / "results.json")  # --render-only gives the same document
     assert results_markdown(load_data(tmp_path / "results.json"), out.markdown.parent) == text
+
+
+def test_the_tuning_section_names_costs_and_which_gains_are_the_default() -> None:
+    from sim_bridge.results_tuning import tuning_findings, tuning_table
+
+    runs = {"1": {"t_r_s": 8.3}, "2 perturbed #0": {"t_r_s": None, "lost": True}}
+    tuned_runs = {"1": {"t_r_s": 7.1}, "2 perturbed #0": {"t_r_s": 7.9}}
+    doc = {"rows": [{"controller": "fai-hsmc", "gains": "docs/gains/fai-hsmc.toml",
+                     "start_preset": "paper-alpha1", "start": {"cost": 63.26, "runs": runs},
+                     "tuned": {"cost": 21.5, "runs": tuned_runs}, "default_is": "tuned",
+                     "default_cost": 21.5, "alpha": 1.0,
+                     "record": {"evaluations": 200, "wall_s": 612.0}}]}
+    table = tuning_table(doc)
+    assert "63.26 -> 21.50" in table and "lost -> 7.90" in table and "= tuned" in table
+    (line,) = tuning_findings(doc)
+    assert line.startswith("F-AIHSMC: cost 63.26 with preset `paper-alpha1`, 21.50 tuned")
+    assert "alpha = 1" in line and "IS this tuned set" in line
+    assert tuning_table({"rows": []}) == "(no tuned gains files)"
