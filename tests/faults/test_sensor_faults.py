@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import pytest
 
 SPEED_M_S = 1.0
 FAULT_S = 3.5
@@ -45,12 +44,6 @@ def drive_through(rig: Any, end_s: float, *sim_args: str) -> Any:
     return out
 
 
-HEALTH_GAP = ("open (issue 7): on a clean clone both sensor-fault runs fail an assertion; seen "
-              "locally: the SYS_STATUS gyro health bit is still clear 0.5-1 s after the IMU "
-              "returns, though dead reckoning held (x error 11.5 mm IMU out, 8.1 mm RTK out)")
-
-
-@pytest.mark.xfail(reason=HEALTH_GAP, strict=False)
 def test_given_an_imu_dropout_then_a_5_s_rtk_outage_then_it_dead_reckons_through_both(
     rig: Any
 ) -> None:
@@ -84,7 +77,6 @@ def test_given_an_imu_dropout_then_a_5_s_rtk_outage_then_it_dead_reckons_through
     assert False in gps and True in health_bits(out, GPS_BIT, rtk[1] + 0.5, rtk[1] + 2.0)
 
 
-@pytest.mark.xfail(reason=HEALTH_GAP, strict=False)
 def test_given_a_2_m_rtk_jump_then_it_is_rejected_then_reset_without_a_torque_spike(
     rig: Any
 ) -> None:
