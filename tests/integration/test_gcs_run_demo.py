@@ -31,8 +31,9 @@ MAVLOGDUMP = Path(sys.executable).with_name("mavlogdump.py")
 # slowly shrinking e_x: 1 s on t_r. Measured with the default (tuned) F-AIHSMC: 5.82-5.83 s in
 # three demos against 5.75 s on the desk for seed 0; the desk's seed-to-seed spread is 5.5-6.0 s
 # (seeds 0-11, all converge) and stage 1 ends at 10 s. With the paper's gains (paper-alpha1) the
-# demo crossed at 9.2-9.7 s, so close to the end of stage 1 that a CI run missed it. Peaks are missed between samples and biased by the estimate (RTK noise ~1-2 cm,
-# estimator lag at the start transient): 0.3 m on ex_max.
+# demo crossed at 9.2-9.7 s, so close to the end of stage 1 that a CI run missed it. Peaks are
+# missed between samples and biased by the estimate (RTK noise ~1-2 cm, estimator lag at the
+# start transient): 0.3 m on ex_max.
 T_R_TOL_S = 1.0
 EX_MAX_TOL_M = 0.3
 DEMO_SEED = 0
