@@ -7,9 +7,9 @@ steady rate of a long run, not the pool's start-up):
 - ``NAME``: a short tuning run (budget 10: the preset, four Latin-hypercube members, five DE
   trials). Random candidates are often lost within a second, so this is optimistic for the late
   generations of a long run, where most candidates survive all 60 s of simulation.
-- ``full_NAME``: candidates that all survive the three experiments (the preset; for fai-hsmc the
-  paper's alpha = 0.65 with CFE, the slowest realisation): the rate of late generations, the
-  figure the budget is chosen from.
+- ``full_NAME``: candidates that survive every run of the cost (the preset; for fai-hsmc the
+  paper's gains at alpha = 0.65 with CFE, the slowest realisation): the rate of late
+  generations, the figure the budget is chosen from.
 - ``cpu_NAME``: the short run's rate computed from the workers' processor time (what an idle
   machine would do; the machine is shared, so wall figures may be lower).
 """
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -32,7 +33,8 @@ CONTROLLERS = ("hsmc", "fai-hsmc")
 def _surviving(name: str, count: int) -> list[np.ndarray]:
     space = search_space(name)
     coords = space.preset_coords()
-    if name == "fai-hsmc":
+    if name == "fai-hsmc":  # the paper's gains survive at 0.65 (the tuned default's do not)
+        coords = replace(space, preset="paper-alpha1").preset_coords()
         coords[space.names.index("alpha")] = 0.65
     return [coords] * count
 
