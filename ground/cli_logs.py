@@ -116,13 +116,30 @@ def report_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _traced(run: Run) -> tuple[Any, str, list[float]]:
+    """The run as telemetry saw it (an experiment's or a profile's), the plot title and the
+    times to mark (the course features reached, or the profile's segment starts)."""
+    from ground.analysis.profile_metrics import load_profile_run
+    from ground.analysis.telemetry import PAPER_FEATURES, feature_times_s, load_run
+
+    profile = _profile(run)
+    if profile is not None:
+        segments = load_profile_run(_tlog(run), profile.segments, sysid=run.vehicle_sysid)
+        starts = [begin for begin, _ in segments.bounds[1:] if begin <= segments.trace.t_s[-1]]
+        return segments, f"run {run.id}: profile {profile.name}", starts
+    experiment = load_run(_tlog(run), _experiment(run), sysid=run.vehicle_sysid)
+    reached = [t for t in feature_times_s(experiment.trace, PAPER_FEATURES).values()
+               if t is not None]
+    return experiment, f"run {run.id}: experiment {run.experiment}", reached
+
+
 def export_run(args: argparse.Namespace) -> int:
     from ground.analysis.telemetry import TelemetryError, export_csv
 
     with open_catalog(args) as catalog:
         run = _show(catalog, args.run)
         try:
-            out = export_csv(_tlog(run), args.csv, _experiment(run), sysid=run.vehicle_sysid)
+            out = export_csv(_traced(run)[0], args.csv)
         except TelemetryError as exc:
             raise GcsError(f"run {run.id}: cannot export: {exc}") from exc
         catalog.attach(run.id, "export", out)
@@ -131,16 +148,17 @@ def export_run(args: argparse.Namespace) -> int:
 
 
 def plot_run(args: argparse.Namespace) -> int:
-    from ground.analysis.telemetry import TelemetryError, load_run, plot_runs
+    from ground.analysis.plots import plot_traces
+    from ground.analysis.telemetry import TelemetryError
 
     with open_catalog(args) as catalog:
         run = _show(catalog, args.run)
         tlog = _tlog(run)
         out = Path(args.out) if args.out else tlog.with_suffix(".png")
         try:
-            plot_runs({run.controller or run.id: load_run(tlog, _experiment(run),
-                                                         sysid=run.vehicle_sysid)},
-                      out, title=f"run {run.id}: experiment {run.experiment}")
+            traced, title, marks = _traced(run)
+            plot_traces({run.controller or run.id: traced.trace}, out, title=title,
+                        features_s=marks)
         except TelemetryError as exc:
             raise GcsError(f"run {run.id}: cannot plot: {exc}") from exc
         catalog.attach(run.id, "plot", out)
@@ -177,11 +195,13 @@ def add_logs_actions(actions: Any, subcommand: Any) -> None:
     p = make("report", "a run's indicators beside the paper's values")
     p.add_argument("run", metavar="RUN")
     p.set_defaults(handler=report_run)
-    p = make("export", "a run's trace (t, x, x_ref, errors, torque) as CSV")
+    p = make("export", "a run's trace (t, x, x_ref, errors, torque) as CSV (experiment or "
+                       "profile run)")
     p.add_argument("run", metavar="RUN")
     p.add_argument("--csv", required=True, metavar="FILE")
     p.set_defaults(handler=export_run)
-    p = make("plot", "a run's error, pendulum, speed and torque panels as PNG")
+    p = make("plot", "a run's error, pendulum, speed and torque panels as PNG (experiment: the "
+                     "course features marked; profile: the segment starts)")
     p.add_argument("run", metavar="RUN")
     p.add_argument("--out", metavar="FILE.png", help="default: next to the run's tlog")
     p.set_defaults(handler=plot_run)

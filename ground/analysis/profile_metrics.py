@@ -75,6 +75,7 @@ class ProfileRun:
     or not completed)."""
 
     trace: Trace
+    vx_m_s: np.ndarray
     start: Start
     bounds: tuple[tuple[float, float], ...]
     complete: bool
@@ -168,6 +169,7 @@ def build_profile_run(log: TelemetryLog, segments: Sequence[SegmentSpec]) -> Pro
         x_ref, x_ref_source = np.interp(t, ref_t, ref_x), "profile (no x_ref_m)"
     phi_ref = resample(log.named.get("phi_ref"), start.epoch, start.boot_s, t_b)
     tau = resample(log.named.get("tau_nm"), start.epoch, start.boot_s, t_b)
+    _, vx = log.vx_m_s.in_epoch(start.epoch)
     _, wall = log.wall_s.in_epoch(start.epoch)
     trace = Trace(t, x_pos[keep] - start.x_m, x_ref, pitch,
                   np.zeros_like(t) if phi_ref is None else phi_ref,
@@ -179,7 +181,7 @@ def build_profile_run(log: TelemetryLog, segments: Sequence[SegmentSpec]) -> Pro
     signals = {"start": start.method, "x_ref": x_ref_source,
                "phi_ref": "phi_ref" if phi_ref is not None else "0 (no phi_ref)",
                "torque": "tau_nm" if tau is not None else "none (no tau_nm)"}
-    return ProfileRun(trace, start, bounds, complete,
+    return ProfileRun(trace, vx[keep], start, bounds, complete,
                       None if left is None else float(left - start.boot_s), signals,
                       float(wall[keep][-1] - wall[keep][0]), log.sysid, log.vehicle)
 

@@ -35,7 +35,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -271,11 +271,21 @@ _CSV_COLUMNS = ("t_s", "x_m", "x_ref_m", "e_x_m", "vx_m_s", "phi_rad", "phi_ref_
                 "e_phi_rad", "torque_nm")
 
 
-def export_csv(run: TelemetryRun | str | Path, out: str | Path,
+class TracedRun(Protocol):
+    """What :func:`export_csv` needs of a run: an experiment's :class:`TelemetryRun` or a
+    profile's ``ProfileRun``."""
+
+    @property
+    def trace(self) -> Trace: ...
+    @property
+    def vx_m_s(self) -> np.ndarray: ...
+
+
+def export_csv(run: TracedRun | str | Path, out: str | Path,
                experiment: Experiment | int = 1, *, sysid: int | None = None) -> Path:
     """Write the run's trace as CSV (columns ``_CSV_COLUMNS``, empty = not available); the file
-    appears complete or not at all."""
-    if not isinstance(run, TelemetryRun):
+    appears complete or not at all. A path is read as experiment ``experiment``'s tlog."""
+    if isinstance(run, (str, Path)):
         run = load_run(run, experiment, sysid=sysid)
     tr = run.trace
     columns = (tr.t_s, tr.x_m, tr.x_ref_m, tr.x_ref_m - tr.x_m, run.vx_m_s, tr.phi_rad,

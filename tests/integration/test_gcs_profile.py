@@ -128,6 +128,16 @@ def test_given_a_two_segment_profile_then_run_reports_per_segment_logs_and_ends_
     assert json.loads(reported.stdout)["segments"] == report["segments"]
     table = robot.gcs("logs", "report", report["run_id"], *catalog)
     assert table.returncode == 0 and "segment" in table.stdout.lower(), table.stdout
+    csv_path, png_path = tmp_path / "profile.csv", tmp_path / "profile.png"
+    exported = robot.gcs("logs", "export", report["run_id"], "--csv", str(csv_path), *catalog)
+    assert exported.returncode == 0, exported.stderr
+    rows = csv_path.read_text().splitlines()
+    assert rows[0].startswith("t_s,x_m,x_ref_m,e_x_m,vx_m_s") and len(rows) > 50
+    last_t_s = float(rows[-1].split(",")[0])
+    assert last_t_s == pytest.approx(report["sim_s"], abs=0.2)
+    plotted = robot.gcs("logs", "plot", report["run_id"], "--out", str(png_path), *catalog)
+    assert plotted.returncode == 0, plotted.stderr
+    assert png_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     listed = json.loads(robot.gcs("logs", "list", "--json", *catalog).stdout)
     assert [r["outcome"] for r in listed] == ["complete", "failed"]  # newest first
 
