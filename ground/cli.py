@@ -207,16 +207,15 @@ def _profile_arg(text: str) -> Profile:
 
 
 def _experiment_args(p: _Parser, *, default_exp: int | None) -> None:
-    if default_exp is None:  # `run`: an experiment or a profile file
-        what = p.add_mutually_exclusive_group(required=True)
-        what.add_argument("--exp", type=int, choices=(1, 2, 3), default=None,
-                          help="the paper's experiment: 1 (3.0 m/s), 2 (3.5 m/s), 3 (4.0 m/s)")
-        what.add_argument("--profile", type=_profile_arg, metavar="FILE", default=None,
-                          help="a speed-profile TOML file instead: name = \"...\" and "
-                               "[[segment]] tables of speed_m_s with duration_s or distance_m")
-    else:
-        p.add_argument("--exp", type=int, choices=(1, 2, 3), default=default_exp,
-                       help=f"the paper's experiment (default {default_exp})")
+    """``--exp`` or ``--profile`` (one of them required when there is no default experiment)."""
+    what = p.add_mutually_exclusive_group(required=default_exp is None)
+    default = "" if default_exp is None else f"; default {default_exp}"
+    what.add_argument("--exp", type=int, choices=(1, 2, 3), default=default_exp,
+                      help="the paper's experiment: 1 (3.0 m/s), 2 (3.5 m/s), 3 (4.0 m/s)"
+                           + default)
+    what.add_argument("--profile", type=_profile_arg, metavar="FILE", default=None,
+                      help="a speed-profile TOML file instead: name = \"...\" and "
+                           "[[segment]] tables of speed_m_s with duration_s or distance_m")
     p.add_argument("--controller", choices=tuple(run_command.CONTROLLERS), default=None,
                    help="set CTL_TYPE first (default: keep the vehicle's controller)")
     run_command.add_catalog_option(p)
@@ -253,8 +252,9 @@ def _seed_arg(text: str) -> int:
 def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
     p = _subcommand(sub, "demo", "simulator + onboard service here, then `run` through them",
                     "Start spherepilot-sim serve and the onboard service as processes on this "
-                    "machine, run the experiment through the whole stack (CAN, serial, "
-                    "MAVLink), plot it, leave the run in the catalog, stop everything.")
+                    "machine, run the experiment (or --profile FILE) through the whole stack "
+                    "(CAN, serial, MAVLink), plot it, leave the run in the catalog, stop "
+                    "everything.")
     _experiment_args(p, default_exp=1)
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", dest="realtime", action="store_false", default=False,

@@ -9,6 +9,13 @@ from typing import Any
 from ground.cli_common import emit, finite
 from ground.errors import GcsError, InputError
 from ground.run_command import open_catalog
+from ground.run_traces import (
+    plot_traced_run,
+    run_experiment,
+    run_profile,
+    run_tlog,
+    traced_run,
+)
 from ground.runlog import Run, RunCatalog, RunLogError
 
 
@@ -19,33 +26,6 @@ def _show(catalog: RunCatalog, run_id: str) -> Run:
         raise InputError(str(exc)) from exc
 
 
-def _tlog(run: Run) -> Path:
-    if run.tlog is None or not run.tlog.is_file():
-        raise GcsError(f"run {run.id} has no tlog on disk ({run.tlog})")
-    return run.tlog
-
-
-def _experiment(run: Run) -> int:
-    if run.experiment not in (1, 2, 3):
-        raise InputError(f"run {run.id} is not one of the paper's experiments 1-3")
-    return int(run.experiment)  # type: ignore[arg-type]
-
-
-def _profile(run: Run) -> Any:
-    """The run's speed profile (``run --profile``), None for an experiment run."""
-    stored = (run.parameters or {}).get("profile")
-    if not isinstance(stored, dict) or run.experiment in (1, 2, 3):
-        return None
-    from ground.profile import ProfileError, parse_profile
-
-    try:
-        return parse_profile({"name": stored.get("name", run.id),
-                              "segment": stored.get("segments", [])},
-                             Path(str(stored.get("path", run.id))))
-    except ProfileError as exc:
-        raise GcsError(f"run {run.id}: its stored profile is unreadable: {exc}") from exc
-
-
 def _report(run: Run) -> dict[str, Any]:
     """The stored indicators, else computed from the tlog (e.g. an aborted run)."""
     if run.indicators:
@@ -53,14 +33,14 @@ def _report(run: Run) -> dict[str, Any]:
     from ground.analysis.profile_metrics import profile_indicators
     from ground.analysis.telemetry import TelemetryError, telemetry_indicators
 
-    profile = _profile(run)
+    profile = run_profile(run)
     try:
         if profile is not None:
-            report = profile_indicators(_tlog(run), profile.segments, profile=profile.to_json(),
+            report = profile_indicators(run_tlog(run), profile.segments, profile=profile.to_json(),
                                         controller=run.controller or "",
                                         sysid=run.vehicle_sysid)
         else:
-            report = telemetry_indicators(_tlog(run), _experiment(run),
+            report = telemetry_indicators(run_tlog(run), run_experiment(run),
                                           controller=run.controller, sysid=run.vehicle_sysid)
     except TelemetryError as exc:
         raise GcsError(f"run {run.id}: no indicators from its tlog: {exc}") from exc
@@ -116,30 +96,13 @@ def report_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _traced(run: Run) -> tuple[Any, str, list[float]]:
-    """The run as telemetry saw it (an experiment's or a profile's), the plot title and the
-    times to mark (the course features reached, or the profile's segment starts)."""
-    from ground.analysis.profile_metrics import load_profile_run
-    from ground.analysis.telemetry import PAPER_FEATURES, feature_times_s, load_run
-
-    profile = _profile(run)
-    if profile is not None:
-        segments = load_profile_run(_tlog(run), profile.segments, sysid=run.vehicle_sysid)
-        starts = [begin for begin, _ in segments.bounds[1:] if begin <= segments.trace.t_s[-1]]
-        return segments, f"run {run.id}: profile {profile.name}", starts
-    experiment = load_run(_tlog(run), _experiment(run), sysid=run.vehicle_sysid)
-    reached = [t for t in feature_times_s(experiment.trace, PAPER_FEATURES).values()
-               if t is not None]
-    return experiment, f"run {run.id}: experiment {run.experiment}", reached
-
-
 def export_run(args: argparse.Namespace) -> int:
     from ground.analysis.telemetry import TelemetryError, export_csv
 
     with open_catalog(args) as catalog:
         run = _show(catalog, args.run)
         try:
-            out = export_csv(_traced(run)[0], args.csv)
+            out = export_csv(traced_run(run)[0], args.csv)
         except TelemetryError as exc:
             raise GcsError(f"run {run.id}: cannot export: {exc}") from exc
         catalog.attach(run.id, "export", out)
@@ -148,17 +111,14 @@ def export_run(args: argparse.Namespace) -> int:
 
 
 def plot_run(args: argparse.Namespace) -> int:
-    from ground.analysis.plots import plot_traces
     from ground.analysis.telemetry import TelemetryError
 
     with open_catalog(args) as catalog:
         run = _show(catalog, args.run)
-        tlog = _tlog(run)
+        tlog = run_tlog(run)
         out = Path(args.out) if args.out else tlog.with_suffix(".png")
         try:
-            traced, title, marks = _traced(run)
-            plot_traces({run.controller or run.id: traced.trace}, out, title=title,
-                        features_s=marks)
+            plot_traced_run(run, out)
         except TelemetryError as exc:
             raise GcsError(f"run {run.id}: cannot plot: {exc}") from exc
         catalog.attach(run.id, "plot", out)

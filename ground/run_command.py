@@ -457,9 +457,12 @@ def demo_stack(workdir: Path, realtime: bool, seed: int = 0) -> Iterator[str]:
 
 def demo_handler(args: argparse.Namespace) -> int:
     """``spherepilot-gcs demo``."""
-    from ground.analysis.telemetry import TelemetryError, load_run, plot_runs
+    from ground.analysis.telemetry import TelemetryError
+    from ground.run_traces import plot_traced_run
 
     _check_controller(args)
+    profile = getattr(args, "profile", None)
+    experiment = None if profile is not None else args.exp
     began = time.monotonic()
     workdir = Path(tempfile.mkdtemp(prefix="spherepilot-demo-"))
     keep = False
@@ -473,19 +476,18 @@ def demo_handler(args: argparse.Namespace) -> int:
                 link = Link.connect(options)
                 try:
                     sim = "realtime" if args.realtime else "lockstep"
-                    report = execute_run(link, catalog, args.exp, args.controller,
+                    report = execute_run(link, catalog, experiment, args.controller,
+                                         profile=profile,
                                          extra_parameters={"demo": True, "sim": sim,
                                                            "sim_seed": args.seed})
                 finally:
                     link.close()
             tlog = Path(report["tlog"])
             try:
-                plot = plot_runs({report.get("controller") or "run": load_run(tlog, args.exp)},
-                                 tlog.with_suffix(".png"),
-                                 title=f"demo: experiment {args.exp}, {report.get('controller')}")
+                plot = plot_traced_run(catalog.show(report["run_id"]), tlog.with_suffix(".png"))
                 catalog.attach(report["run_id"], "plot", plot)
                 report["plot"] = str(plot)
-            except (TelemetryError, OSError, ValueError) as exc:
+            except (TelemetryError, GcsError, RunLogError, OSError, ValueError) as exc:
                 say(f"warning: no plot: {exc}")
     except BaseException:
         keep = True  # the process logs explain what went wrong

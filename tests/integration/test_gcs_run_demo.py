@@ -165,3 +165,21 @@ def test_hsmc_demo_agrees_with_the_desk(tmp_path: Path) -> None:
     assert tel["converged"] is True and desk["converged"] is True
     assert abs(tel["stage1"]["t_r_s"] - desk["stage1"]["t_r_s"]) <= T_R_TOL_S
     assert abs(tel["stage1"]["ex_max_m"] - desk["stage1"]["ex_max_m"]) <= EX_MAX_TOL_M
+
+
+def test_demo_with_a_profile_drives_it_through_the_stack_and_plots_it(tmp_path: Path) -> None:
+    profile = tmp_path / "walk.toml"
+    profile.write_text('name = "walk"\n[[segment]]\nspeed_m_s = 1.5\nduration_s = 3.0\n')
+    proc = subprocess.run(
+        [sys.executable, "-m", "ground.cli", "demo", "--profile", str(profile), "--json",
+         "--catalog", str(tmp_path / "runs.sqlite")],
+        capture_output=True, text=True, timeout=DEMO_LIMIT_S, env=_env(tmp_path),
+        stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(proc.stdout)
+    assert report["profile"]["name"] == "walk" and len(report["segments"]) == 1
+    assert report["segments"][0]["completed"] is True and report["telemetry"]["complete"]
+    assert Path(report["plot"]).read_bytes()[:4] == b"\x89PNG"
+    assert _processes_mentioning(str(tmp_path)) == []
+    shown = json.loads(_gcs(tmp_path, "logs", "show", report["run_id"], "--json").stdout)
+    assert shown["parameters"]["demo"] is True and shown["profile"] == str(profile)
