@@ -96,10 +96,8 @@ def make_rig(setup: DeskSetup, course: Course) -> Rig:
     if setup.sensors == "ideal":
         return IdealRig(setup.plant_params, course)
     if setup.sensors == "noisy":
-        if setup.height_scale != 1.0:
-            raise ValueError("noisy sensing runs the paper's course at its nominal heights")
         config = SimConfig(rate_hz=setup.rate_hz, course=setup.course, seed=setup.seed,
-                           plant=setup.plant_params)
+                           plant=setup.plant_params, course_height_scale=setup.height_scale)
         return SensedRig(config)
     raise ValueError(f"unknown sensors {setup.sensors!r}: choose 'ideal' or 'noisy'")
 

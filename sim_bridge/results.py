@@ -7,7 +7,8 @@ desk, and a plain account of where the simulation agrees with the paper.
 
 Uses ``docs/gains/<controller>.toml`` when present (as written by ``spherepilot-sim tune``).
 Default size: compare 3 experiments x 4 controllers, 15 ablation variants x 3 experiments,
-robustness 10 samples (plant family) and 4 samples (noise family) x 4 controllers x 6 speeds.
+robustness 10 samples (plant family), 4 (noise family) and 6 (combined: both at once) x 4
+controllers x 6 speeds.
 """
 
 from __future__ import annotations
@@ -30,13 +31,19 @@ class Size:
 
     plant_seeds: int = 10
     noise_seeds: int = 4
+    combined_seeds: int = 6
     speeds_m_s: tuple[float, ...] = SPEEDS_M_S
     experiments: tuple[int, ...] = (1, 2, 3)
     variants: tuple[str, ...] | None = None  # None: all
 
+    def family_seeds(self) -> tuple[tuple[str, int], ...]:
+        """(family, samples) of the robustness families that run."""
+        return tuple((f, n) for f, n in (("plant", self.plant_seeds), ("noise", self.noise_seeds),
+                                        ("combined", self.combined_seeds)) if n > 0)
 
-QUICK = Size(plant_seeds=2, noise_seeds=1, speeds_m_s=(3.0, 5.0), experiments=(1,),
-             variants=("cfe-0.65", "adapt-off"))
+
+QUICK = Size(plant_seeds=2, noise_seeds=1, combined_seeds=1, speeds_m_s=(3.0, 5.0),
+             experiments=(1,), variants=("cfe-0.65", "adapt-off"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,8 +92,7 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     _stage("ablate", started)
     rob = {family: run_robustness(controllers, size.speeds_m_s, seeds, families=(family,),
                                   gains=gains, workers=workers, quiet=False)
-           for family, seeds in (("plant", size.plant_seeds), ("noise", size.noise_seeds))
-           if seeds > 0}
+           for family, seeds in size.family_seeds()}
     cells = [c for doc in rob.values() for c in doc["cells"]]
     figures.append(plot_speed_sweep(cells, out.figures / "robustness-speed.png"))
     _stage("robustness", started)
@@ -110,8 +116,8 @@ def load_data(path: Path) -> dict[str, Any]:
     """What :func:`save_data` wrote, with ``size`` and ``figures`` as objects again."""
     data = json.loads(path.read_text(encoding="utf-8"))
     size = data["size"]
-    data["size"] = Size(size["plant_seeds"], size["noise_seeds"], tuple(size["speeds_m_s"]),
-                        tuple(size["experiments"]),
+    data["size"] = Size(size["plant_seeds"], size["noise_seeds"], size.get("combined_seeds", 0),
+                        tuple(size["speeds_m_s"]), tuple(size["experiments"]),
                         None if size["variants"] is None else tuple(size["variants"]))
     data["figures"] = [Path(f) for f in data["figures"]]
     return data

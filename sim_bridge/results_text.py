@@ -79,8 +79,9 @@ compliant contact, the paper's course with D1 ramp at 45 m, D2 sponge 47-49 m an
 one run per cell. Convergence: |e_x| <= 0.05 m entered and held for 1 s. Gains: {gains}.
 Size: compare {len(size.experiments)} experiments x 4 controllers; ablation
 {len(data['ablate']['rows']) // len(size.experiments)} variants (base included) x
-{len(size.experiments)} experiments; robustness {size.plant_seeds} samples (plant family) and
-{size.noise_seeds} (noise family) per controller at {speeds} m/s. Speeds outside the paper's
+{len(size.experiments)} experiments; robustness {size.plant_seeds} samples (plant family),
+{size.noise_seeds} (noise family) and {size.combined_seeds} (combined family) per controller at
+{speeds} m/s. Speeds outside the paper's
 use an experiment whose stage 1 ends when the reference reaches D1, at most 12 s ({stage1}).
 """
 
@@ -92,8 +93,9 @@ def _robustness(data: Mapping[str, Any], md_dir: Path) -> str:
              "Families: **plant**: masses and inertias +-10 %, rolling resistance x0.5-x2 "
              "(log-uniform, hard floor and foam independently), course feature heights +-50 %, "
              "ideal sensing; **noise**: nominal robot and course, emulated drives, IMU and RTK "
-             "through the onboard estimator. Every controller and speed sees the same samples "
-             "(numpy Generator, seed 0)."]
+             "through the onboard estimator; **combined**: both at once (each sample's robot "
+             "and course with its sensor noise). Every controller and speed sees the same "
+             "samples (numpy Generator, seed 0)."]
     for family, doc in data["robustness"].items():
         parts.append(f"### {family} family\n\n" + _code(robustness_tables(doc)))
     parts.append(_figures(data["figures"], md_dir, "robustness"))

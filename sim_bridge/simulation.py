@@ -45,6 +45,8 @@ class SimConfig:
 
     rate_hz: float = 500.0
     course: str = "paper"
+    course_height_scale: float = 1.0
+    """The course's feature heights times this (robustness studies)."""
     seed: int = 0
     plant: PlantParams = field(default_factory=PlantParams)
     drives: tuple[DriveConfig, ...] | None = None
@@ -97,7 +99,7 @@ class Simulation:
         self.dt_s = 1.0 / config.rate_hz
         self.stats = SimStats()
         self.step_index = 0
-        self.plant = Plant(config.plant, Course.named(config.course))
+        self.plant = Plant(config.plant, Course.named(config.course, config.course_height_scale))
         state = self.plant.reset()
         self.history = MotionHistory(state, 0.0)
         self.battery = Battery(config.battery)

@@ -48,11 +48,12 @@ def add_study_parsers(sub: Any) -> None:
                         help="random samples per family, controller and speed (default 8)")
     robust.add_argument("--speeds", type=float, nargs="+", default=list(DEFAULT_SPEEDS_M_S),
                         metavar="M_S", help="reference speeds in m/s (default 3 3.5 4 5 6 8)")
-    robust.add_argument("--families", nargs="+", choices=("plant", "noise"),
+    robust.add_argument("--families", nargs="+", choices=("plant", "noise", "combined"),
                         default=["plant", "noise"],
                         help="plant: masses, inertias, rolling resistance and course heights "
                              "perturbed, ideal sensing; noise: nominal robot, noisy sensors "
-                             "through the onboard estimator (default both)")
+                             "through the onboard estimator; combined: both at once (default "
+                             "plant noise)")
     robust.add_argument("--seed", type=int, default=0,
                         help="base seed of the numpy Generator (default 0)")
     robust.set_defaults(handler=_lazy("study_robustness"))

@@ -1,11 +1,13 @@
 """``spherepilot-sim robustness``: Monte Carlo over the robot, the course and the sensors.
 
-Two families, so that a failure can be attributed:
+Three families: the first two so that a failure can be attributed, the third as a robot is:
 
 - ``plant``: masses and inertias +-10 %, rolling resistance x0.5-x2 (log-uniform, hard floor and
   foam independently), course feature heights +-50 %; ideal sensing.
 - ``noise``: the nominal robot and course, the emulated drives, IMU and RTK through the onboard
   estimator (noise seeded per sample). Noisy runs cost about 6x an ideal one.
+- ``combined``: both at once (sample ``i``'s robot and course with sample ``i``'s sensor noise),
+  the onboard model and estimator still nominal.
 
 Each (family, controller, speed) runs the same samples (:mod:`sim_bridge.robustness_sampling`).
 Speeds other than 3, 3.5 and 4 m/s use :func:`sim_bridge.desk.experiment_at_speed`. Reported:
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 import numpy as np
@@ -36,7 +38,7 @@ from sim_bridge.study_common import (
     dump_json,
 )
 
-FAMILIES = ("plant", "noise")
+DEFAULT_FAMILIES = ("plant", "noise")
 METRICS = (("t_r_s", "t_r (s)"), ("ex_rmse1_m", "e_x RMSE 1 (m)"),
            ("ex_rmse2_m", "e_x RMSE 2 (m)"), ("tau_tv_nm_per_s", "tau TV (N m/s)"))
 
@@ -49,11 +51,12 @@ def robustness_jobs(families: Sequence[str], speeds: Sequence[float],
         for speed in speeds:
             for name, g in gains.items():
                 for s in samples:
-                    if family == "plant":
-                        setup = DeskSetup(speed_m_s=speed, plant_params=s.plant(),
-                                          height_scale=s.height_scale)
-                    else:
-                        setup = DeskSetup(speed_m_s=speed, sensors="noisy", seed=s.sensor_seed)
+                    setup = DeskSetup(speed_m_s=speed)
+                    if family in ("plant", "combined"):
+                        setup = replace(setup, plant_params=s.plant(),
+                                        height_scale=s.height_scale)
+                    if family in ("noise", "combined"):
+                        setup = replace(setup, sensors="noisy", seed=s.sensor_seed)
                     jobs.append(GridJob(name, setup, preset=g.preset, settings=g.settings,
                                         label=f"{family}:{s.index}"))
     return jobs
@@ -117,7 +120,7 @@ def advantage(cell_rows: Sequence[Mapping[str, Any]], fai: str = "fai-hsmc") -> 
 
 
 def run_robustness(controllers: Sequence[str], speeds: Sequence[float], seeds: int, *,
-                   families: Sequence[str] = FAMILIES, seed: int = 0,
+                   families: Sequence[str] = DEFAULT_FAMILIES, seed: int = 0,
                    gains_dir: str | None = None, workers: int | None = None,
                    quiet: bool = True, gains: Mapping[str, Gains] | None = None
                    ) -> dict[str, Any]:

@@ -10,8 +10,8 @@ from sim_bridge.results_text import COMMAND, results_markdown
 
 
 def test_a_tiny_run_gives_a_document_with_its_figures_and_its_numbers(tmp_path: Path) -> None:
-    size = Size(plant_seeds=1, noise_seeds=0, speeds_m_s=(3.0,), experiments=(1,),
-                variants=("sign",))
+    size = Size(plant_seeds=1, noise_seeds=0, combined_seeds=0, speeds_m_s=(3.0,),
+                experiments=(1,), variants=("sign",))
     out = Outputs(tmp_path / "docs" / "results.md", tmp_path / "docs" / "figures",
                   tmp_path / "no-gains")
     data = run_all(size, out, workers=1)

@@ -39,6 +39,10 @@ def test_families_perturb_the_plant_or_add_sensor_noise() -> None:
     assert [j.setup.sensors for j in noise] == ["noisy", "noisy"]
     assert [j.setup.seed for j in noise] == [s.sensor_seed for s in samples]
     assert noise[0].setup.plant_params == PlantParams() and noise[0].setup.height_scale == 1.0
+    (combined,) = robustness_jobs(["combined"], [5.0], {"hsmc": Gains()}, samples[1:])
+    assert combined.setup.sensors == "noisy" and combined.setup.seed == samples[1].sensor_seed
+    assert combined.setup.plant_params == samples[1].plant()
+    assert combined.setup.height_scale == samples[1].height_scale
 
 
 def test_experiments_at_other_speeds_end_stage_1_at_d1() -> None:
@@ -78,3 +82,14 @@ def test_given_two_seeds_then_cells_and_the_same_result_twice(
     assert [a["baseline"] for a in first["advantage"]] == ["pid"]
     assert main(argv) == 0
     assert json.loads(capsys.readouterr().out) == first
+
+
+def test_the_noisy_rig_runs_the_scaled_course_the_ideal_rig_runs() -> None:
+    from sim_bridge.plant.course import Course
+    from sim_bridge.simulation import SimConfig, Simulation
+
+    scaled = Course.paper(height_scale=1.4)
+    sim = Simulation(SimConfig(course_height_scale=1.4))
+    for x_m in (44.0, 45.5, 48.0, 52.3, 60.0):
+        assert sim.plant.course.height_m(x_m) == scaled.height_m(x_m)
+    assert Simulation(SimConfig()).plant.course.height_m(45.5) < scaled.height_m(45.5)
