@@ -209,11 +209,14 @@ class Vehicle:
         nodes = self.devices.nodes
         drive = (snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes
                  else self.devices.drives.snapshot(LONG_AXIS_NODE))
-        if drive.encoder_frames != self._seen["encoder"] and drive.pos_rad is not None:
+        position = drive.pos_rad
+        if drive.encoder_frames != self._seen["encoder"] and position is not None:
             self._seen["encoder"] = drive.encoder_frames
-            velocity = drive.vel_rad_s if drive.vel_rad_s is not None else 0.0
-            self.raw["enc_pos_rad"], self.raw["enc_vel_rad_s"] = drive.pos_rad, velocity
-            self.inputs.encoder(t_s, drive.pos_rad, velocity)
+            velocity = drive.vel_rad_s
+            if velocity is None:
+                velocity = 0.0
+            self.raw["enc_pos_rad"], self.raw["enc_vel_rad_s"] = position, velocity
+            self.inputs.encoder(t_s, position, velocity)
         if self.devices.imu is not None:
             imu = self.devices.imu.latest()
             if imu is not None and imu.sequence != self._seen["imu"]:
@@ -234,16 +237,11 @@ class Vehicle:
         est = self.estimator.health()
         fix = self.devices.rtk.latest() if self.devices.rtk is not None else None
         quality = int(fix.gga.fix_quality) if fix is not None and fix.gga is not None else 0
-        return VehicleHealth(
-            drives_found=tuple(s.found for s in snaps),
-            drives_healthy=tuple(s.healthy for s in snaps),
-            drive_errors=tuple(s.axis_error or 0 for s in snaps),
-            estimator_ready=est.ready,
-            estimator_diverged=est.diverged,
-            estimator_inconsistent=est.inconsistent,
-            rtk_fix_quality=quality,
-            loop_healthy=self.loop_healthy,
-        )
+        return VehicleHealth(  # positional, in field order (list comprehensions: every tick)
+            tuple([s.found for s in snaps]), tuple([s.healthy for s in snaps]),
+            tuple([s.axis_error or 0 for s in snaps]), est.ready, est.diverged,
+            est.inconsistent, quality, self.loop_healthy,
+        )  # fmt: skip
 
     def _run_failsafes(self, health: VehicleHealth, speed: float, lean: float) -> None:
         silence = None

@@ -119,7 +119,10 @@ class CanDriveClient:
         self.bus = bus
         self.config = config or DriveClientConfig()
         self._time = time_fn
-        self._cond = threading.Condition()
+        # the per-tick paths (snapshot, torque) take the condition's lock directly: the same
+        # lock, without Condition's Python-level __enter__/__exit__
+        self._lock = threading.RLock()
+        self._cond = threading.Condition(self._lock)
         self._send_lock = threading.Lock()
         self._nodes = {n: _Node(n, self.config.rate_window_s) for n in self.config.nodes}
         self._frames = self._unknown = self._malformed = self._error_frames = 0
@@ -236,7 +239,7 @@ class CanDriveClient:
 
     def snapshot(self, node_id: int) -> DriveSnapshot:
         """Latest values and health of one configured node."""
-        with self._cond:
+        with self._lock:
             return self._snapshot(self._node(node_id), self._time())
 
     def snapshots(self) -> dict[int, DriveSnapshot]:
@@ -317,20 +320,14 @@ class CanDriveClient:
             faults |= DriveFault.AXIS_ERROR
         if not n.last_send_ok:
             faults |= DriveFault.SEND_FAILED
-        return DriveSnapshot(
-            node_id=n.node_id, time_s=now,
-            found=bool(n.encoder_frames or n.heartbeat_frames or n.bus_frames),
-            axis_state=n.axis_state, axis_error=n.axis_error,
-            procedure_result=n.procedure_result, trajectory_done=n.trajectory_done,
-            pos_turns=n.pos_turns, vel_turns_s=n.vel_turns_s,
-            encoder_rx_time_s=n.encoder_rx_time_s, encoder_bus_time_s=n.encoder_bus_time_s,
-            heartbeat_rx_time_s=n.heartbeat_rx_time_s, bus_voltage_v=n.bus_voltage_v,
-            bus_current_a=n.bus_current_a, bus_rx_time_s=n.bus_rx_time_s,
-            encoder_frames=n.encoder_frames, heartbeat_frames=n.heartbeat_frames,
-            bus_frames=n.bus_frames, malformed_frames=n.malformed, send_errors=n.send_errors,
-            torque_commands=n.torque_commands, clamped_commands=n.clamped,
-            last_torque_nm=n.last_torque_nm, encoder_hz=n.encoder_rate.rate_hz(now),
-            heartbeat_hz=n.heartbeat_rate.rate_hz(now), faults=faults)
+        found = bool(n.encoder_frames or n.heartbeat_frames or n.bus_frames)
+        return DriveSnapshot(  # positional, in field order: keywords cost twice the tuple
+            n.node_id, now, found, n.axis_state, n.axis_error, n.procedure_result,
+            n.trajectory_done, n.pos_turns, n.vel_turns_s, n.encoder_rx_time_s,
+            n.encoder_bus_time_s, n.heartbeat_rx_time_s, n.bus_voltage_v, n.bus_current_a,
+            n.bus_rx_time_s, n.encoder_frames, n.heartbeat_frames, n.bus_frames, n.malformed,
+            n.send_errors, n.torque_commands, n.clamped, n.last_torque_nm,
+            n.encoder_rate.rate_hz(now), n.heartbeat_rate.rate_hz(now), faults)
 
     # -- commands --------------------------------------------------------------------------
 
@@ -349,7 +346,7 @@ class CanDriveClient:
                                "finite number (controller fault?); send a finite torque or estop")
         limit = self.config.torque_limit_nm
         clamped = min(max(value, -limit), limit)
-        with self._cond:
+        with self._lock:
             node.torque_commands += 1
             node.clamped += int(clamped != value)
             node.last_torque_nm = clamped

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntFlag
+from typing import NamedTuple
 
 from onboard.errors import ConfigError
 from onboard.protocols.odrive_can import MAX_NODE_ID, AxisError, AxisState, ProcedureResult
@@ -65,12 +66,13 @@ class DriveClientConfig:
         return cls(nodes=nodes, encoder_timeout_s=periods / rate_hz, **kwargs)
 
 
-@dataclass(frozen=True, slots=True)
-class DriveSnapshot:
-    """Latest values of one drive node, taken at ``time_s`` (a consistent copy).
+class DriveSnapshot(NamedTuple):
+    """Latest values of one drive node, taken at ``time_s`` (a consistent, immutable copy).
 
     ``found``: any valid frame was ever received from the node. ``None`` fields: never received.
     ``encoder_bus_time_s`` is the bus backend's own frame timestamp (kernel time on socketcan).
+    A NamedTuple, not a frozen dataclass: built for every drive every tick, and a 26-field
+    frozen dataclass costs ~6 us to construct against ~1 us for the tuple.
     """
 
     node_id: int

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from onboard.msgs import PlanarState
 
@@ -54,9 +55,11 @@ class SensorStats:
     """Exponentially weighted mean dof of the samples in ``nis_recent``."""
 
 
-@dataclass(frozen=True, slots=True)
-class EstimatorHealth:
-    """Flags and counters for the loop, safety and STATUSTEXT (a counter change = an event)."""
+class EstimatorHealth(NamedTuple):
+    """Flags and counters for the loop, safety and STATUSTEXT (a counter change = an event).
+
+    Immutable; a NamedTuple, as :class:`Estimate`: built every tick, ~5x cheaper to construct
+    than a frozen dataclass."""
 
     initialised: bool
     """First IMU and RTK samples received; the state exists."""
@@ -88,12 +91,12 @@ class EstimatorHealth:
     """Declared RTK jumps (persistent rejection) followed by a reset to RTK."""
 
 
-@dataclass(frozen=True, slots=True)
-class Estimate:
+class Estimate(NamedTuple):
     """The estimated planar state at ``t_s`` with 1-sigma uncertainties and health.
 
     ``sigma`` is ``(x_m, xd_m_s, phi_rad, phid_rad_s, d_m_s2)``. Before initialisation values
-    are NaN and sigmas infinite: check ``health.ready`` before giving it to a controller."""
+    are NaN and sigmas infinite: check ``health.ready`` before giving it to a controller.
+    Immutable (a NamedTuple: built every tick)."""
 
     t_s: float
     x_m: float

@@ -68,9 +68,15 @@ class PlanarEstimator:
         self._kf.inv = make_inv_small()
         self._fp = np.empty((STATE_DIM, STATE_DIM))  # F P, reused by every prediction
         self._x_col = np.zeros((STATE_DIM, 1))  # the predicted mean as filterpy's column
+        self._z2 = np.empty((2, 1))  # a 2-dof measurement as filterpy's column
         self._history = StateHistory(p.history_samples, STATE_DIM)
         self._models = measurement_models(p)
         self._radius_m = p.robot.radius_m
+        # variance limits of the health flags: diverged (xd, phi), ready (x, xd, phi, d)
+        self._variance_limits = (
+            p.diverged_sigma_xd_m_s**2, p.diverged_sigma_phi_rad**2, p.ready_sigma_x_m**2,
+            p.ready_sigma_xd_m_s**2, p.ready_sigma_phi_rad**2, p.ready_sigma_d_m_s2**2,
+        )  # fmt: skip
         self.reset()
 
     # --- lifecycle ---------------------------------------------------------------------------
@@ -185,9 +191,9 @@ class PlanarEstimator:
             self._last["encoder"] = t_m
             return Fusion.RESET
         if rate is None:
-            res = self._fuse(mon, [angle], self._models["encoder_angle"], t_m)
+            res = self._fuse(mon, self._models["encoder_angle"], t_m, angle)
         else:
-            res = self._fuse(mon, [angle, rate], self._models["encoder"], t_m)
+            res = self._fuse(mon, self._models["encoder"], t_m, angle, rate)
         if res is Fusion.ACCEPTED:
             self._last["encoder"] = t_m
         return res
@@ -207,9 +213,9 @@ class PlanarEstimator:
             self._pending_imu = (t_m, pitch, rate)
             return self._try_initialise()
         if rate is None:
-            res = self._fuse(mon, [pitch], self._models["imu_pitch"], t_m)
+            res = self._fuse(mon, self._models["imu_pitch"], t_m, pitch)
         else:
-            res = self._fuse(mon, [pitch, rate], self._models["imu"], t_m)
+            res = self._fuse(mon, self._models["imu"], t_m, pitch, rate)
         if res is Fusion.ACCEPTED:
             self._last["imu"] = t_m
         return res
@@ -242,7 +248,7 @@ class PlanarEstimator:
             sup.reacquire_resets += res is Fusion.RESET
         else:
             R = np.array([[sigma * sigma]])
-            res = self._fuse(mon, [x], self._models["rtk"], t_m, R)
+            res = self._fuse(mon, self._models["rtk"], t_m, x, R=R)
             if res is Fusion.REJECTED and sup.jumped(t_m, good):
                 res = self._reset_position(t_m, x, sigma)
                 sup.jump_resets += res is Fusion.RESET
@@ -250,7 +256,7 @@ class PlanarEstimator:
             sup.fused()
             self._last["rtk"] = t_m
         if speed is not None:
-            self._fuse(self._mon["rtk_speed"], [speed], self._models["rtk_speed"], t_m)
+            self._fuse(self._mon["rtk_speed"], self._models["rtk_speed"], t_m, speed)
         return res
 
     # --- outputs -----------------------------------------------------------------------------
@@ -273,7 +279,7 @@ class PlanarEstimator:
             nan, inf = math.nan, math.inf
             return Estimate(t, nan, nan, nan, nan, nan, (inf,) * 5, nan, inf, health, nan, inf)
         x, v, phi, w, d, b, c = self._xs
-        sx, sv, sp, sw, sd, sb, sc = (math.sqrt(q) if q > 0.0 else 0.0 for q in variances)
+        sx, sv, sp, sw, sd, sb, sc = [math.sqrt(q) if q > 0.0 else 0.0 for q in variances]
         return Estimate(t, x, v, phi, w, d, (sx, sv, sp, sw, sd), b, sb, health, c, sc)
 
     def health(self) -> EstimatorHealth:
@@ -290,12 +296,9 @@ class PlanarEstimator:
         t = math.nan if self._t is None else self._t
         enc, imu, rtk = last["encoder"], last["imu"], last["rtk"]
         init = self._initialised
+        div_xd, div_phi, ready_x, ready_xd, ready_phi, ready_d = self._variance_limits
         finite = math.isfinite(sum(self._xs) + sum(var)) and min(var) >= 0.0
-        diverged = init and (
-            not finite
-            or var[IXD] > p.diverged_sigma_xd_m_s**2
-            or var[IPHI] > p.diverged_sigma_phi_rad**2
-        )
+        diverged = init and (not finite or var[IXD] > div_xd or var[IPHI] > div_phi)
         inconsistent = init and (
             self._mon["imu"].recent_per_dof() > p.diverged_nis_per_dof
             or self._mon["encoder"].recent_per_dof() > p.diverged_nis_per_dof
@@ -303,26 +306,17 @@ class PlanarEstimator:
         rtk_ok = init and rtk is not None and t - rtk <= p.rtk_timeout_s
         ready = (
             init and self._calibrated and not diverged and not inconsistent
-            and var[IX] < p.ready_sigma_x_m**2 and var[IXD] < p.ready_sigma_xd_m_s**2
-            and var[IPHI] < p.ready_sigma_phi_rad**2 and var[ID] < p.ready_sigma_d_m_s2**2
+            and var[IX] < ready_x and var[IXD] < ready_xd and var[IPHI] < ready_phi
+            and var[ID] < ready_d
         )  # fmt: skip
-        return EstimatorHealth(
-            initialised=init,
-            encoder_calibrated=self._calibrated,
-            ready=ready,
-            rtk_ok=rtk_ok,
-            imu_ok=init and imu is not None and t - imu <= p.imu_timeout_s,
-            encoder_ok=init and enc is not None and t - enc <= p.encoder_timeout_s,
-            dead_reckoning=init and not rtk_ok,
-            diverged=diverged,
-            inconsistent=inconsistent,
-            last_encoder_s=enc,
-            last_imu_s=imu,
-            last_rtk_s=rtk,
-            rtk_rejecting_s=sup.rejecting_s(t) if self._t is not None else 0.0,
-            rtk_reacquire_resets=sup.reacquire_resets,
-            rtk_jump_resets=sup.jump_resets,
-        )
+        imu_ok = init and imu is not None and t - imu <= p.imu_timeout_s
+        encoder_ok = init and enc is not None and t - enc <= p.encoder_timeout_s
+        rejecting_s = sup.rejecting_s(t) if self._t is not None else 0.0
+        return EstimatorHealth(  # positional, in field order (keywords cost ~1 us more)
+            init, self._calibrated, ready, rtk_ok, imu_ok, encoder_ok, init and not rtk_ok,
+            diverged, inconsistent, enc, imu, rtk, rejecting_s, sup.reacquire_resets,
+            sup.jump_resets,
+        )  # fmt: skip
 
     def _state_at(self, t_m: float) -> list[float] | None:
         """The estimate at ``t_m``: extrapolated when fresh, from the history when older, None
@@ -337,10 +331,11 @@ class PlanarEstimator:
         return self._history.at(t_m, t, self._xs)
 
     def _fuse(
-        self, mon: InnovationMonitor, z: list[float], model: Measurement, t_m: float,
-        R: np.ndarray | None = None,
+        self, mon: InnovationMonitor, model: Measurement, t_m: float, z0: float,
+        z1: float | None = None, R: np.ndarray | None = None,
     ) -> Fusion:  # fmt: skip
-        """Gate ``z`` (taken at ``t_m``) and fuse it with filterpy's update."""
+        """Gate ``z = (z0[, z1])`` (taken at ``t_m``; ``z1`` for a 2-dof ``model``) and fuse it
+        with filterpy's update."""
         p = self.params
         t = self._t if self._t is not None else t_m
         age = t - t_m
@@ -357,28 +352,33 @@ class PlanarEstimator:
             dx = [a - b for a, b in zip(xs, past, strict=True)]
         else:
             dx = [age * q for q in self._xdot]
-        # z + H (s_now - s(t_m)): the innovation against the estimate at t_m
-        zs = []
-        for zi, row in zip(z, model.rows, strict=True):
-            for j, c in row:
-                zi += c * dx[j]
-            zs.append(zi)
+        # z + H (s_now - s(t_m)): the innovation against the estimate at t_m, the (at most
+        # two) rows unrolled: no per-sample lists
+        rows = model.rows
+        for j, c in rows[0]:
+            z0 += c * dx[j]
+        if z1 is not None:
+            for j, c in rows[1]:
+                z1 += c * dx[j]
         kf = self._kf
         x0, P0 = kf.x, kf.P  # filterpy rebinds x and P: keeping them is the rollback
         # R through the filter's attribute: update(z, None, H) takes self.R without the
         # np.isscalar(R) test an explicit R costs (same arithmetic)
         kf.R = model.R if R is None else R
-        dof = len(zs)
-        if dof == 1:
-            kf.update(zs[0], None, model.H)
+        if z1 is None:
+            dof = 1
+            kf.update(z0, None, model.H)
             y = float(kf.y[0, 0])
             nis = y * y * float(kf.SI[0, 0])
         else:
-            kf.update(np.array(zs).reshape(dof, 1), None, model.H)
-            y0, y1 = kf.y[:, 0].tolist()
+            dof = 2
+            z2 = self._z2  # filterpy copies z (deepcopy) and never keeps this buffer
+            z2[0, 0], z2[1, 0] = z0, z1
+            kf.update(z2, None, model.H)
+            (y0,), (y1,) = kf.y.tolist()
             (a, b), (c, d) = kf.SI.tolist()
             nis = y0 * (a * y0 + b * y1) + y1 * (c * y0 + d * y1)
-        new = kf.x[:, 0].tolist()
+        new = kf.x.ravel().tolist()
         finite = math.isfinite(sum(new) + sum(kf.P.diagonal().tolist()))
         if not (nis <= mon.gates[dof] and finite):  # a NaN nis fails too
             kf.x, kf.P = x0, P0

@@ -26,7 +26,10 @@ MAX_ABS_INPUT = 1.0e9
 
 def valid(*values: float) -> bool:
     """All finite and plausible (``|v| <= MAX_ABS_INPUT``; False for NaN)."""
-    return all(-MAX_ABS_INPUT <= v <= MAX_ABS_INPUT for v in values)
+    for v in values:  # noqa: SIM110 - a loop is 3x faster than all(generator): every sample
+        if not -MAX_ABS_INPUT <= v <= MAX_ABS_INPUT:
+            return False
+    return True
 
 
 def inv_small(S: np.ndarray) -> np.ndarray:
