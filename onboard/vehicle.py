@@ -39,6 +39,7 @@ from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
 from onboard.msgs import Reference
 from onboard.params import ParamStore
 from onboard.protocols.odrive_can import AxisState, ControlMode, InputMode
+from onboard.rtk_events import RtkEvents
 from onboard.safety import (
     Action,
     Failsafes,
@@ -111,6 +112,7 @@ class Vehicle:
         self._reference = Reference(0.0, 0.0)
         self._diagnostics: dict[str, float] = {}
         self._seen = {"encoder": -1, "imu": -1, "rtk": -1.0}
+        self._rtk_events = RtkEvents()
         self._telemetry = Telemetry()
         self._telemetry_every = max(1, round(rate_hz / TELEMETRY_HZ))
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
@@ -163,6 +165,7 @@ class Vehicle:
                 self._run_failsafes(health, estimate.xd_m_s, estimate.phi_rad)
             if self.mode.finished:
                 self._switch(self.hold, t_s)
+            self._follow_rtk_events(estimate.health)
             planar = estimate.planar
             if _usable(estimate.health):
                 if not self._mode_started:
@@ -191,6 +194,15 @@ class Vehicle:
             self._telemetry = self._build_telemetry(health, snaps)
         if self._ticks % self._bus_poll_every == 0:
             self.devices.drives.request_bus_voltage(LONG_AXIS_NODE)
+
+    def _follow_rtk_events(self, health: EstimatorHealth) -> None:
+        """A position reset moves the active mode's reference with the estimate; RTK resets,
+        losses and reacquisitions are reported (``onboard.rtk_events``)."""
+        dx_m, texts = self._rtk_events.update(self.estimator.position_shift_m, health)
+        if dx_m != 0.0 and self._mode_started:
+            self.mode.shift(dx_m)
+        for severity, text in texts:
+            self._statustext(severity, text)
 
     def _keep_drive_idle(self, snaps: list[DriveSnapshot]) -> None:
         """Disarmed, drive 0 must be IDLE: a heartbeat still saying CLOSED_LOOP_CONTROL (its

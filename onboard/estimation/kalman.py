@@ -77,6 +77,9 @@ class PlanarEstimator:
             p.diverged_sigma_xd_m_s**2, p.diverged_sigma_phi_rad**2, p.ready_sigma_x_m**2,
             p.ready_sigma_xd_m_s**2, p.ready_sigma_phi_rad**2, p.ready_sigma_d_m_s2**2,
         )  # fmt: skip
+        self.position_shift_m = 0.0
+        """Sum of the position resets' jumps of ``x`` (m), never cleared: a change between two
+        ticks is a reset the modes' references must follow (ArduPilot's EKF reset handling)."""
         self.reset()
 
     # --- lifecycle ---------------------------------------------------------------------------
@@ -459,6 +462,7 @@ class PlanarEstimator:
         new_x = x_m + (xs[IX] - past[IX])
         delta = [0.0] * STATE_DIM
         delta[IX] = new_x - xs[IX]
+        self.position_shift_m += delta[IX]
         xs[IX] = new_x
         P = self._kf.P.copy()
         for i in (IX, ID):

@@ -76,3 +76,8 @@ class AutoMode(Mode):
             else:
                 self._begin(now_s, reference.x_m)
         return reference
+
+    def shift(self, dx_m: float) -> None:
+        self._reference.shift(dx_m)
+        t0, x0 = self._segment_start
+        self._segment_start = (t0, x0 + dx_m)  # a distance segment keeps its length

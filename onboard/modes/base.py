@@ -27,5 +27,10 @@ class Mode(ABC):
     def update(self, now_s: float, state: PlanarState) -> Reference:
         """The reference for this tick."""
 
+    @abstractmethod
+    def shift(self, dx_m: float) -> None:
+        """The position estimate jumped by ``dx_m`` (an RTK reset): move the reference, and
+        anything measured from it, by the same, so the jump is not a tracking error."""
+
     def exit(self) -> None:  # noqa: B027  (an optional hook, empty on purpose)
         """Leave the mode (nothing to release by default)."""

@@ -48,3 +48,6 @@ class GuidedMode(Mode):
             self._stream_deadline_s = None
             self._reference.set_speed(0.0)
         return self._reference.update(now_s)
+
+    def shift(self, dx_m: float) -> None:
+        self._reference.shift(dx_m)

@@ -21,3 +21,6 @@ class HoldMode(Mode):
 
     def update(self, now_s: float, state: PlanarState) -> Reference:
         return self._reference.update(now_s)
+
+    def shift(self, dx_m: float) -> None:
+        self._reference.shift(dx_m)

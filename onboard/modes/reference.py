@@ -36,6 +36,10 @@ class SpeedReference:
     def target_m_s(self) -> float:
         return self._target_m_s
 
+    def shift(self, dx_m: float) -> None:
+        """The position estimate jumped by ``dx_m``: move the reference with it."""
+        self._x_m += dx_m
+
     def update(self, now_s: float) -> Reference:
         """The reference at ``now_s`` (call once per tick, time non-decreasing)."""
         if self._t_s is None:

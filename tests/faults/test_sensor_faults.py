@@ -8,6 +8,7 @@ disarms. Errors are the estimate against the simulator's ground truth.
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -16,6 +17,7 @@ SPEED_M_S = 1.0
 FAULT_S = 3.5
 SPEED_TOL_M_S = 0.1
 IMU_OUT_SPEED_TOL_M_S = 0.15
+RESET_SPEED_TOL_M_S = 0.2
 TORQUE_LIMIT_NM = 8.0
 GYRO_BIT, GPS_BIT = 0x1, 0x20  # MAV_SYS_STATUS_SENSOR_3D_GYRO, _GPS
 SET_MESSAGE_INTERVAL, SYS_STATUS_ID = 511, 1
@@ -75,6 +77,8 @@ def test_given_an_imu_dropout_then_a_5_s_rtk_outage_then_it_dead_reckons_through
     # reader threads can fall behind the lockstep loop for a while: docs/reliability.md)
     assert False in gyro and True in health_bits(out, GYRO_BIT, imu[1] + 0.1, rtk[1] + 2.0)
     assert False in gps and True in health_bits(out, GPS_BIT, rtk[1] + 0.5, rtk[1] + 2.0)
+    texts = [text for _, text in out.seen.texts]
+    assert "RTK: fix lost, dead reckoning" in texts and "RTK: fix regained" in texts, texts
 
 
 def test_given_a_2_m_rtk_jump_then_it_is_rejected_then_reset_without_a_torque_spike(
@@ -101,3 +105,11 @@ def test_given_a_2_m_rtk_jump_then_it_is_rejected_then_reset_without_a_torque_sp
     assert abs(err[-1] - 2.0) < 0.05  # reset onto the (shifted) RTK position
     assert np.abs(tau).max() <= TORQUE_LIMIT_NM
     assert step_nm <= max(0.1, 3.0 * steady_step_nm)
+    # GUIDED's reference moved with the estimate: the reset is no tracking error (it was a
+    # 2 m lead that slowed the robot to 0.18 m/s), and the ground station is told
+    assert speed.min() > SPEED_M_S - RESET_SPEED_TOL_M_S
+    texts = [text for _, text in out.seen.texts]
+    assert "RTK: fixes rejected, dead reckoning" in texts, texts
+    # the fix's 2 m plus what the robot rolled during the filter's delay: 1.99-2.01 m
+    resets = [t for t in texts if re.fullmatch(r"RTK: position reset by \+\d\.\d\d m \(jump\)", t)]
+    assert len(resets) == 1 and abs(float(resets[0].split("+")[1][:4]) - 2.0) <= 0.03, texts
