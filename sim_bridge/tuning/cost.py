@@ -16,9 +16,10 @@ half of the +-10 % robots. Each of the five runs adds the sum of five normalised
   + e_phi RMSE / 0.2 rad       (both stages, weighted by their durations)
   + tau TV / 6 N m/s           (tau_tv_nm_per_s, total torque variation per second: chattering)
 
-The normalisers are the (rounded) geometric means of the four default presets, so each term is
-O(1) for them: the presets cost 22.0-22.8 (HSMC, AHSMC, PID) and 63.3 (F-AIHSMC, alpha = 1,
-whose stage-2 e_x RMSE is 1.4-2.1 m and which does not converge on either perturbed robot).
+The normalisers are the (rounded) geometric means of the four presets before tuning, so each
+term is O(1) for them: those cost 22.0-22.8 (HSMC, AHSMC, PID) and 63.3 (F-AIHSMC's
+``paper-alpha1``, whose stage-2 e_x RMSE is 1.4-2.1 m and which converges on neither perturbed
+robot; its tuned default costs 26.4).
 A LOST robot (pendulum past 150 deg, a non-finite state, or abandoned once ``|e_x| > 25 m``;
 the paper's worst e_x-max is 4.6 m) costs ``100 (2 - t_lost / 20 s)`` for that run (100-200:
 surviving longer is still better, so the optimiser has a slope to follow), and the remaining
