@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ground.analysis.metrics import Trace
+from ground.analysis.plots import save_figure
 
 
 def plot_error_multiples(base: Trace, traces: Mapping[str, Trace], path: str | Path, *,
@@ -52,9 +53,4 @@ def plot_error_multiples(base: Trace, traces: Mapping[str, Trace], path: str | P
         axis.set_xlabel("time (s)")
     if title:
         fig.suptitle(title, fontsize="medium")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=100)

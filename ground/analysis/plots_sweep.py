@@ -10,15 +10,17 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from ground.analysis.plots import save_figure
+
 _PANELS = (("failure_rate", "failure rate"), ("t_r_s", "t_r (s), converged runs"),
            ("ex_rmse1_m", "stage-1 e_x RMSE (m)"), ("tau_tv_nm_per_s", "tau TV (N m/s)"))
-_STYLES = {"plant": "-", "noise": "--"}
+_STYLES = {"plant": "-", "noise": "--", "combined": ":"}
 
 
 def plot_speed_sweep(cells: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
-    """A 2x2 PNG: per controller (colour) and family (solid plant, dashed noise), the failure
-    rate and the mean of t_r, stage-1 e_x RMSE and tau TV against speed, with the 10-90 %
-    band shaded. Returns the path."""
+    """A 2x2 PNG: per controller (colour) and family (solid plant, dashed noise, dotted
+    combined), the failure rate and the mean of t_r, stage-1 e_x RMSE and tau TV against
+    speed, with the 10-90 % band shaded. Returns the path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -48,11 +50,6 @@ def plot_speed_sweep(cells: Sequence[Mapping[str, Any]], path: str | Path) -> Pa
     axes[0][0].legend(fontsize="x-small")
     for axis in axes[-1]:
         axis.set_xlabel("reference speed (m/s)")
-    fig.suptitle("Robustness against speed (solid: plant/course perturbed, dashed: sensor noise)",
-                 fontsize="medium")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    fig.suptitle("Robustness against speed (solid: plant/course perturbed, dashed: sensor "
+                 "noise, dotted: both)", fontsize="medium")
+    return save_figure(fig, path, dpi=100)
