@@ -102,7 +102,7 @@ def export_run(args: argparse.Namespace) -> int:
     with open_catalog(args) as catalog:
         run = _show(catalog, args.run)
         try:
-            out = export_csv(traced_run(run)[0], args.csv)
+            out = export_csv(traced_run(run), args.csv)
         except TelemetryError as exc:
             raise GcsError(f"run {run.id}: cannot export: {exc}") from exc
         catalog.attach(run.id, "export", out)

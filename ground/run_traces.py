@@ -39,28 +39,33 @@ def run_profile(run: Run) -> Any:
         raise GcsError(f"run {run.id}: its stored profile is unreadable: {exc}") from exc
 
 
-def traced_run(run: Run) -> tuple[Any, str, list[float]]:
-    """The run as telemetry saw it (an experiment's or a profile's), the plot title and the
-    times to mark (the course features reached, or the profile's segment starts)."""
-    from ground.analysis.profile_metrics import load_profile_run
-    from ground.analysis.telemetry import PAPER_FEATURES, feature_times_s, load_run
+def traced_run(run: Run) -> Any:
+    """The run as telemetry saw it: an experiment's ``TelemetryRun`` or a profile's
+    ``ProfileRun`` (both have ``trace`` and ``vx_m_s``)."""
+    return _load(run, run_profile(run))
 
-    profile = run_profile(run)
+
+def _load(run: Run, profile: Any) -> Any:
+    from ground.analysis.profile_metrics import load_profile_run
+    from ground.analysis.telemetry import load_run
+
     if profile is not None:
-        segments = load_profile_run(run_tlog(run), profile.segments, sysid=run.vehicle_sysid)
-        starts = [begin for begin, _ in segments.bounds[1:] if begin <= segments.trace.t_s[-1]]
-        return segments, f"run {run.id}: profile {profile.name}", starts
-    experiment = load_run(run_tlog(run), run_experiment(run), sysid=run.vehicle_sysid)
-    reached = [t for t in feature_times_s(experiment.trace, PAPER_FEATURES).values()
-               if t is not None]
-    return experiment, f"run {run.id}: experiment {run.experiment}", reached
+        return load_profile_run(run_tlog(run), profile.segments, sysid=run.vehicle_sysid)
+    return load_run(run_tlog(run), run_experiment(run), sysid=run.vehicle_sysid)
 
 
 def plot_traced_run(run: Run, out: Path) -> Path:
-    """The run's error, pendulum, speed and torque panels as a PNG at ``out`` (the times of
-    :func:`traced_run` marked)."""
+    """The run's error, pendulum, speed and torque panels as a PNG at ``out``: an experiment
+    with the course features marked where reached (``telemetry.plot_runs``), a profile with its
+    segment starts."""
     from ground.analysis.plots import plot_traces
+    from ground.analysis.telemetry import plot_runs
 
-    traced, title, marks = traced_run(run)
-    return plot_traces({run.controller or run.id: traced.trace}, out, title=title,
-                       features_s=marks)
+    profile = run_profile(run)
+    traced = _load(run, profile)
+    label = run.controller or run.id
+    if profile is None:
+        return plot_runs({label: traced}, out, title=f"run {run.id}: experiment {run.experiment}")
+    starts = [begin for begin, _ in traced.bounds[1:] if begin <= traced.trace.t_s[-1]]
+    return plot_traces({label: traced.trace}, out, title=f"run {run.id}: profile {profile.name}",
+                       features_s=starts)
