@@ -52,8 +52,10 @@ def tuning_document(gains: Mapping[str, Gains], workers: int,
     jobs = [(_controller(n), STARTING_PRESET.get(_controller(n), "default"), ()) for n in names]
     jobs += [(_controller(n), gains[n].preset, gains[n].settings) for n in names]
     jobs += [(_controller(n), "default", ()) for n in names]
-    with ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs) or 1))) as pool:
-        costs = list(pool.map(_cost, jobs))
+    unique = list(dict.fromkeys(jobs))  # a baseline's default is its starting preset
+    with ProcessPoolExecutor(max_workers=max(1, min(workers, len(unique) or 1))) as pool:
+        cost_of = dict(zip(unique, pool.map(_cost, unique), strict=True))
+    costs = [cost_of[job] for job in jobs]
     rows = []
     for i, name in enumerate(names):
         record_path = Path(gains[name].source).with_suffix(".tune.json")
