@@ -76,12 +76,21 @@ class SensorInputs:
         self.estimator.update_encoder(t_s, pos_rad, vel_rad_s)
 
     def imu(self, t_s: float, sample: ImuSample) -> None:
-        """Pitch and pitch rate of the frame (= ``phi``, ``phid`` with the mounting sign)."""
+        """Pitch and pitch rate of the frame (= ``phi``, ``phid`` with the mounting sign), and
+        the specific force's magnitude (impacts and flight) and the forward acceleration
+        (sensor at the axle: the frame's pitch turns its x/z specific force level)."""
         if sample.euler is None:
             return
         sign = self.mounting.imu_pitch_sign
         rate = None if sample.rate_of_turn_rad_s is None else sign * sample.rate_of_turn_rad_s.y
-        self.estimator.update_imu(t_s, sign * sample.euler.pitch_rad, rate)
+        pitch = sample.euler.pitch_rad
+        acc = sample.acceleration_m_s2
+        force = forward = None
+        if acc is not None:
+            force = math.sqrt(acc.x * acc.x + acc.y * acc.y + acc.z * acc.z)
+            # the sensor's x/z specific force turned to the level frame: forward = -sign * it
+            forward = -sign * (math.cos(pitch) * acc.x + math.sin(pitch) * acc.z)
+        self.estimator.update_imu(t_s, sign * pitch, rate, force, forward)
 
     def rtk_point(self, gga: Gga, vtg: Vtg | None, gst: Gst | None) -> RtkPoint | None:
         """The fix along the course's forward axis, or None without a position."""

@@ -4,7 +4,8 @@ clocks).
 The composition root for in-process runs: a rig of :mod:`sim_bridge.desk_rigs` (the plant with
 ideal sensing, or the emulated robot seen through the onboard Kalman filter), a controller of
 :mod:`onboard.control`, and the indicators of :mod:`ground.analysis.metrics`, always computed on
-the TRUE motion.
+the TRUE motion; a noisy run also reports its estimate against the truth
+(:mod:`sim_bridge.estimation_error`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from onboard.control.base import Controller
 from onboard.model import NominalModel
 from onboard.msgs import Reference
 from sim_bridge.desk_rigs import IdealRig, Rig, SensedRig
+from sim_bridge.estimation_error import EstimationErrorLog
 from sim_bridge.plant import Course, PlantParams
 from sim_bridge.simulation import SimConfig
 
@@ -124,11 +126,15 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
     lost = False
     started = time.perf_counter()
     count = n
+    estimator = rig.estimator if isinstance(rig, SensedRig) else None
+    errors = EstimationErrorLog() if estimator is not None else None
     for k in range(n):
         time_s = k * dt_s
         reference = Reference(x0_m + speed * time_s, speed, 0.0)
         tau, diag = controller.step(rig.observe(), reference, dt_s)
         state = rig.truth()
+        if estimator is not None and errors is not None:
+            errors.record(estimator.estimate(), state)
         samples.append((time_s, state.x_m, state.xd_m_s, state.phi_rad, tau))
         diag_rows.append(diag)
         if not math.isfinite(state.phi_rad) or abs(state.phi_rad) > LOST_PHI_RAD:
@@ -167,6 +173,8 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
     )
     if lost:
         report["converged"] = False
+    if errors is not None:
+        report["estimation_error"] = errors.summary()
     return DeskRun(trace, xd, _columns(diag_rows), report, lost)
 
 

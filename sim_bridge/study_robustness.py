@@ -29,6 +29,7 @@ from ground.analysis.compare import improvement_pct
 from ground.analysis.text_table import num, pct_cell, render_table
 from sim_bridge.desk import DeskSetup, experiment_at_speed
 from sim_bridge.desk_grid import Gains, GridJob, GridResult, run_grid, stderr_progress
+from sim_bridge.estimation_error import ERRORS, SENSORS
 from sim_bridge.robustness_sampling import Sample, Spread, draw_samples
 from sim_bridge.study_common import (
     StudyUsageError,
@@ -66,7 +67,25 @@ def _outcome(r: GridResult) -> dict[str, Any]:
     rep = r.report
     return {"converged": bool(rep.get("converged")), "lost": r.lost, "sim_s": rep["sim_s"],
             "t_r_s": rep["stage1"]["t_r_s"], "ex_rmse1_m": rep["stage1"]["ex_rmse_m"],
-            "ex_rmse2_m": rep["stage2"]["ex_rmse_m"], "tau_tv_nm_per_s": rep["tau_tv_nm_per_s"]}
+            "ex_rmse2_m": rep["stage2"]["ex_rmse_m"], "tau_tv_nm_per_s": rep["tau_tv_nm_per_s"],
+            "estimation_error": rep.get("estimation_error")}
+
+
+def estimation_cell(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
+    """Over the runs with an estimator (noisy sensing), lost ones included: per error the RMS
+    over the runs, the worst run's p99 and the worst value anywhere; per sensor the longest
+    time without an accepted sample. None without such runs."""
+    errors = [o["estimation_error"] for o in runs if o.get("estimation_error")]
+    if not errors:
+        return None
+    out: dict[str, Any] = {}
+    for name in ERRORS:
+        rms = [e[name]["rms"] for e in errors]
+        out[name] = {"rms": float(np.sqrt(np.mean(np.square(rms)))),
+                     "p99_worst": float(max(e[name]["p99"] for e in errors)),
+                     "max": float(max(e[name]["max"] for e in errors))}
+    out["max_age_s"] = {s: float(max(e["max_age_s"][s] for e in errors)) for s in SENSORS}
+    return out
 
 
 def summary(values: Sequence[float | None]) -> dict[str, float | int | None]:
@@ -97,6 +116,9 @@ def cells(results: Sequence[GridResult]) -> list[dict[str, Any]]:
         for key, _label in METRICS:
             source = [o for o in kept if o["converged"]] if key == "t_r_s" else kept
             cell[key] = summary([o[key] for o in source])
+        estimation = estimation_cell(runs)
+        if estimation is not None:
+            cell["estimation_error"] = estimation
         out.append(cell)
     return out
 
@@ -173,7 +195,31 @@ def robustness_tables(document: Mapping[str, Any]) -> str:
              for a in document["advantage"]]
     second = render_table(head2, body2, left=3, notes=(
         "F-AIHSMC's mean against the baseline's: ↓ = F-AIHSMC lower (better), ↑ = higher",))
-    return f"{first}\n\nF-AIHSMC's advantage against speed\n{second}"
+    text = f"{first}\n\nF-AIHSMC's advantage against speed\n{second}"
+    estimated = [c for c in document["cells"] if c.get("estimation_error")]
+    if estimated:
+        text += f"\n\nEstimate against the truth (noisy sensing)\n{estimation_table(estimated)}"
+    return text
+
+
+def estimation_table(cell_rows: Sequence[Mapping[str, Any]]) -> str:
+    """Per cell: RMS / worst p99 / worst max of ``x``, ``xd``, ``phi`` (deg) and the longest
+    time each sensor went unaccepted."""
+    head = ["family", "controller", "v (m/s)", "x (m)", "xd (m/s)", "phi (deg)",
+            "unaccepted max (s) imu/enc/rtk"]
+    body = []
+    for c in cell_rows:
+        e = c["estimation_error"]
+        deg = {k: float(np.degrees(v)) for k, v in e["phi_rad"].items()}
+        cols = [_error_cell(e["x_m"]), _error_cell(e["xd_m_s"]), _error_cell(deg)]
+        ages = "/".join(f"{e['max_age_s'][s]:.3f}" for s in SENSORS)
+        body.append([c["family"], c["controller"], f"{c['speed_mps']:g}", *cols, ages])
+    return render_table(head, body, left=3, notes=(
+        "RMS / worst run's p99 / worst anywhere, lost runs included",))
+
+
+def _error_cell(e: Mapping[str, float]) -> str:
+    return f"{num(e['rms'])} / {num(e['p99_worst'])} / {num(e['max'])}"
 
 
 def main(args: argparse.Namespace) -> int:

@@ -89,6 +89,17 @@ class EstimatorHealth(NamedTuple):
     """Position resets by the first good fix after an outage."""
     rtk_jump_resets: int
     """Declared RTK jumps (persistent rejection) followed by a reset to RTK."""
+    disturbed: bool = False
+    """Rolling contact broken now (impact or flight seen by the IMU): noises inflated."""
+    lockout: str = ""
+    """The sensors ("imu", "encoder", "rtk", comma-separated) still delivering with no sample
+    accepted for longer than their ``*_lockout_s``; empty when none (the estimate is then
+    not to be trusted: the vehicle's estimator failsafe acts on it)."""
+    imu_resets: int = 0
+    encoder_resets: int = 0
+    """Lockout resets of ``phi, phid`` from the IMU and of ``b, xd`` from the encoder."""
+    disturbed_events: int = 0
+    """Disturbed-contact episodes begun (impacts, flights)."""
 
 
 class Estimate(NamedTuple):

@@ -21,6 +21,11 @@ estimate that misses it.
 Gating: ``NIS = y' S^-1 y <= chi2.ppf(p, dof)`` per sensor, else the state is left untouched.
 Position resets (:mod:`.resets`): ``x`` from the fix, its covariance to the fix's, the ``d``
 covariance to its initial value, and the encoder offset re-anchored so odometry is continuous.
+No lockout (:mod:`.lockout`): an IMU rejected without interruption for ``imu_reset_s`` resets
+``phi, phid`` from it; an encoder for ``encoder_reset_s`` re-anchors ``b``. Broken contact
+(:mod:`.contact`): while the IMU's specific force says impact or flight, the process noise is
+inflated, the IMU's forward acceleration drives ``xd``, the IMU gate is widened and the encoder
+is fused by angle only (its rate assumes rolling).
 """
 
 from __future__ import annotations
@@ -30,12 +35,14 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
+from .contact import ContactMonitor
 from .delay import StateHistory
 from .estimate import (
     IB,
     IC,
     ID,
     IPHI,
+    IPHID,
     IX,
     IXD,
     STATE_DIM,
@@ -45,6 +52,7 @@ from .estimate import (
     SensorStats,
 )
 from .gating import InnovationMonitor
+from .lockout import RejectionTimer
 from .measurements import Measurement, make_inv_small, measurement_models, valid
 from .params import EstimatorParams
 from .process import ProcessModel
@@ -104,6 +112,14 @@ class PlanarEstimator:
         }
         self._last: dict[str, float | None] = {"encoder": None, "imu": None, "rtk": None}
         self._rtk = RtkSupervisor(p.rtk_outage_reset_s, p.rtk_jump_reset_s)
+        self._contact = ContactMonitor(p.disturbed_specific_force_m_s2, p.disturbed_hold_s)
+        self._accel = (-math.inf, 0.0)  # (time, forward acceleration) of the last IMU sample
+        self._process.set_disturbed(False)
+        self._timers = {
+            "encoder": RejectionTimer(p.encoder_reset_s),
+            "imu": RejectionTimer(p.imu_reset_s),
+            "rtk": RejectionTimer(p.rtk_jump_reset_s),  # the supervisor resets; seen times only
+        }
         self._invalid_inputs = 0
         self._predicts = 0
 
@@ -134,6 +150,7 @@ class PlanarEstimator:
             self._invalid_inputs += 1
             return
         self._tau = torque_nm
+        self._process.set_disturbed(self._contact.disturbed(t_s))
         if self._t is None or not self._initialised:
             if self._t is None or t_s > self._t:
                 self._t = t_s
@@ -146,6 +163,9 @@ class PlanarEstimator:
         if dt > p.max_predict_gap_s:
             self._invalid_inputs += 1
             dt = p.max_predict_gap_s
+        accel = None  # while disturbed, a fresh measured forward acceleration drives xd
+        if self._process.disturbed and t_s - self._accel[0] <= p.accel_fresh_s:
+            accel = self._accel[1]
         n = 1 if dt <= p.max_predict_step_s else math.ceil(dt / p.max_predict_step_s)
         h = dt / n
         kf, proc = self._kf, self._process
@@ -153,7 +173,7 @@ class PlanarEstimator:
         F, FT, Q, FP, dot = proc.F, proc.FT, proc.Q, self._fp, np.dot
         P = kf.P
         for _ in range(n):
-            xs, xdot = proc.step(xs, torque_nm, h)
+            xs, xdot = proc.step(xs, torque_nm, h, accel)
             # P = F P F' + Q, as filterpy's predict computes it (same products in the same
             # order: bit-identical) without its per-call checks, the discarded F x and copies
             P = dot(dot(F, P, out=FP), FT)
@@ -193,18 +213,26 @@ class PlanarEstimator:
             self._anchor_offset(angle + s * ((xs[IX] - past[IX]) / r + xs[IPHI] - past[IPHI]))
             self._last["encoder"] = t_m
             return Fusion.RESET
-        if rate is None:
+        timer = self._timers["encoder"]
+        timer.seen(t_m)
+        if rate is None or self._process.disturbed:  # the rate assumes rolling
             res = self._fuse(mon, self._models["encoder_angle"], t_m, angle)
         else:
             res = self._fuse(mon, self._models["encoder"], t_m, angle, rate)
-        if res is Fusion.ACCEPTED:
+        if res is Fusion.REJECTED and timer.rejected(t_m):
+            res = self._reset_from_encoder(t_m, angle)
+        if res is Fusion.ACCEPTED or res is Fusion.RESET:
+            timer.accepted()
             self._last["encoder"] = t_m
         return res
 
     def update_imu(
-        self, measured_at_s: float, pitch_rad: float, rate_rad_s: float | None = None
-    ) -> Fusion:
-        """Fuse IMU pitch (= ``phi``, rad) and optionally the pitch rate (= ``phid``, rad/s)."""
+        self, measured_at_s: float, pitch_rad: float, rate_rad_s: float | None = None,
+        specific_force_m_s2: float | None = None, forward_accel_m_s2: float | None = None,
+    ) -> Fusion:  # fmt: skip
+        """Fuse IMU pitch (= ``phi``, rad) and optionally the pitch rate (= ``phid``, rad/s);
+        the specific force's magnitude (m/s^2), if given, tells impacts and flight, and the
+        forward acceleration of the shell (m/s^2) then drives ``xd``."""
         self._cached = None
         mon = self._mon["imu"]
         t_m, pitch = float(measured_at_s), float(pitch_rad)
@@ -212,14 +240,26 @@ class PlanarEstimator:
         if not (math.isfinite(t_m) and valid(pitch) and (rate is None or valid(rate))):
             mon.invalid += 1
             return Fusion.INVALID
+        if specific_force_m_s2 is not None:
+            self._contact.observe(t_m, float(specific_force_m_s2))
+        if forward_accel_m_s2 is not None and valid(float(forward_accel_m_s2)):
+            self._accel = (t_m, float(forward_accel_m_s2))
         if not self._initialised:
             self._pending_imu = (t_m, pitch, rate)
             return self._try_initialise()
+        timer = self._timers["imu"]
+        timer.seen(t_m)
+        # an impact changes phid faster than any process noise predicts: the direct
+        # measurement of phi and phid is trusted through it (a wider gate while disturbed)
+        scale = self.params.disturbed_imu_gate_scale if self._process.disturbed else 1.0
         if rate is None:
-            res = self._fuse(mon, self._models["imu_pitch"], t_m, pitch)
+            res = self._fuse(mon, self._models["imu_pitch"], t_m, pitch, gate_scale=scale)
         else:
-            res = self._fuse(mon, self._models["imu"], t_m, pitch, rate)
-        if res is Fusion.ACCEPTED:
+            res = self._fuse(mon, self._models["imu"], t_m, pitch, rate, gate_scale=scale)
+        if res is Fusion.REJECTED and timer.rejected(t_m):
+            res = self._reset_from_imu(t_m, pitch, rate)
+        if res is Fusion.ACCEPTED or res is Fusion.RESET:
+            timer.accepted()
             self._last["imu"] = t_m
         return res
 
@@ -245,6 +285,7 @@ class PlanarEstimator:
             self._pending_rtk = (t_m, x, speed, sigma)
             return self._try_initialise()
         good = sigma <= p.rtk_good_sigma_m
+        self._timers["rtk"].seen(t_m)
         sup = self._rtk
         if sup.reacquired(t_m, good):
             res = self._reset_position(t_m, x, sigma)
@@ -315,10 +356,18 @@ class PlanarEstimator:
         imu_ok = init and imu is not None and t - imu <= p.imu_timeout_s
         encoder_ok = init and enc is not None and t - enc <= p.encoder_timeout_s
         rejecting_s = sup.rejecting_s(t) if self._t is not None else 0.0
+        timers = self._timers
+        lockout = ""
+        if init:
+            bounds = (p.encoder_lockout_s, p.imu_lockout_s, p.rtk_lockout_s)
+            locked = [name for (name, timer), bound in zip(timers.items(), bounds, strict=True)
+                      if timer.unaccepted_s(last[name]) > bound]  # fmt: skip
+            lockout = ",".join(locked)
         return EstimatorHealth(  # positional, in field order (keywords cost ~1 us more)
             init, self._calibrated, ready, rtk_ok, imu_ok, encoder_ok, init and not rtk_ok,
             diverged, inconsistent, enc, imu, rtk, rejecting_s, sup.reacquire_resets,
-            sup.jump_resets,
+            sup.jump_resets, self._process.disturbed, lockout, timers["imu"].resets,
+            timers["encoder"].resets, self._contact.events,
         )  # fmt: skip
 
     def _state_at(self, t_m: float) -> list[float] | None:
@@ -335,10 +384,10 @@ class PlanarEstimator:
 
     def _fuse(
         self, mon: InnovationMonitor, model: Measurement, t_m: float, z0: float,
-        z1: float | None = None, R: np.ndarray | None = None,
+        z1: float | None = None, R: np.ndarray | None = None, gate_scale: float = 1.0,
     ) -> Fusion:  # fmt: skip
-        """Gate ``z = (z0[, z1])`` (taken at ``t_m``; ``z1`` for a 2-dof ``model``) and fuse it
-        with filterpy's update."""
+        """Gate ``z = (z0[, z1])`` (taken at ``t_m``; ``z1`` for a 2-dof ``model``) at
+        ``gate_scale`` times the chi-square bound and fuse it with filterpy's update."""
         p = self.params
         t = self._t if self._t is not None else t_m
         age = t - t_m
@@ -383,7 +432,7 @@ class PlanarEstimator:
             nis = y0 * (a * y0 + b * y1) + y1 * (c * y0 + d * y1)
         new = kf.x.ravel().tolist()
         finite = math.isfinite(sum(new) + sum(kf.P.diagonal().tolist()))
-        if not (nis <= mon.gates[dof] and finite):  # a NaN nis fails too
+        if not (nis <= mon.gates[dof] * gate_scale and finite):  # a NaN nis fails too
             kf.x, kf.P = x0, P0
             if finite and math.isfinite(nis):
                 mon.record(nis, dof, False)
@@ -476,4 +525,51 @@ class PlanarEstimator:
         else:
             self._kf.x = np.array(xs).reshape(STATE_DIM, 1)
         self._history.shift(delta)
+        return Fusion.RESET
+
+    def _reset_from_imu(self, t_m: float, pitch: float, rate: float | None) -> Fusion:
+        """Lockout reset: ``phi = pitch - c`` and ``phid = rate`` (referred to now), with the
+        IMU's covariance (``phi`` correlated with ``c`` only); the encoder offset re-anchored so
+        the odometry reading ``s (x/R + phi) + b`` is unchanged."""
+        xs, p = self._xs, self.params
+        age = max(0.0, (self._t if self._t is not None else t_m) - t_m)
+        if age > p.fresh_window_s:
+            self._mon["imu"].ignored += 1
+            return Fusion.IGNORED
+        s, r = p.encoder_sign, self._radius_m
+        reading = s * (xs[IX] / r + xs[IPHI]) + xs[IB]
+        w = xs[IPHID] if rate is None else rate
+        delta = [0.0] * STATE_DIM
+        delta[IPHI] = pitch - xs[IC] + age * w - xs[IPHI]
+        delta[IPHID] = w - xs[IPHID]
+        xs[IPHI] += delta[IPHI]
+        xs[IPHID] = w
+        P = self._kf.P.copy()
+        reset_rows = (IPHI,) if rate is None else (IPHI, IPHID)
+        for i in reset_rows:
+            P[i, :] = 0.0
+            P[:, i] = 0.0
+        var_c = P[IC, IC]
+        P[IPHI, IPHI] = p.imu_pitch_sigma_rad**2 + var_c
+        P[IPHI, IC] = P[IC, IPHI] = -var_c
+        if rate is not None:
+            P[IPHID, IPHID] = p.imu_rate_sigma_rad_s**2
+        self._kf.P = P
+        self._timers["imu"].resets += 1
+        self._history.shift(delta)
+        self._anchor_offset(reading)
+        return Fusion.RESET
+
+    def _reset_from_encoder(self, t_m: float, angle: float) -> Fusion:
+        """Lockout reset: the offset re-anchored to the reading (referred to now), as at
+        calibration (slip or flight moved the shell against ``x = R theta``). ``xd`` is left
+        to the filter: a wrong encoder (a mounting sign) must not reset the speed."""
+        past = self._state_at(t_m)
+        if past is None:
+            self._mon["encoder"].ignored += 1
+            return Fusion.IGNORED
+        xs, p = self._xs, self.params
+        s, r = p.encoder_sign, self._radius_m
+        self._timers["encoder"].resets += 1
+        self._anchor_offset(angle + s * ((xs[IX] - past[IX]) / r + xs[IPHI] - past[IPHI]))
         return Fusion.RESET

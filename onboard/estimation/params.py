@@ -105,13 +105,46 @@ class EstimatorParams:
     diverged_sigma_xd_m_s: float = 5.0
     """An ``xd`` sigma above this flags divergence."""
 
+    # --- broken rolling contact (impacts, flight: :mod:`.contact`) ----------------------------
+    disturbed_specific_force_m_s2: float = 2.5
+    """``||f| - g|`` of the IMU's specific force above this declares the contact disturbed
+    (rolling stays within 0.7 m/s^2 of g; impacts give tens, flight ~ -g)."""
+    disturbed_hold_s: float = 0.2
+    """The contact stays disturbed this long after the last such sample (bounces, settling)."""
+    q_accel_disturbed_m2_s3: float = 5.0
+    """``xd``-row acceleration PSD while disturbed (impacts change the speed), (m/s^2)^2/Hz."""
+    q_ang_accel_disturbed_rad2_s3: float = 200.0
+    """``phid``-row PSD while disturbed (the impact swings the pendulum), (rad/s^2)^2/Hz."""
+    q_encoder_offset_disturbed_rad2_s: float = 10.0
+    """Encoder-offset random walk while disturbed (the shell spins free in flight, slips on
+    landing: ``x = R theta`` no longer holds), rad^2/s."""
+    q_slip_disturbed_m2_s: float = 0.05
+    """Position random walk against the odometry while disturbed, m^2/s."""
+    disturbed_imu_gate_scale: float = 25.0
+    """The IMU's chi-square bound is this many times wider while disturbed (an impact steps
+    ``phid`` by metres per second in milliseconds; the IMU is the one sensor that sees it)."""
+    accel_fresh_s: float = 0.02
+    """While disturbed, the IMU's forward acceleration drives ``xd`` if at most this old."""
+
     # --- resets ------------------------------------------------------------------------------
     rtk_outage_reset_s: float = 2.0
     """After no good fix for longer than this, the next good fix resets position."""
-    rtk_jump_reset_s: float = 5.0
-    """Consecutive RTK position rejections for longer than this: declare a jump, reset to RTK."""
+    rtk_jump_reset_s: float = 0.9
+    """Consecutive RTK position rejections for longer than this: declare a jump, reset to RTK
+    (a fix is never unaccepted for over 1 s: EKF3 resets to GPS after its innovation timeout)."""
+    imu_reset_s: float = 0.05
+    """IMU samples rejected without interruption this long reset ``phi`` and ``phid`` from the
+    IMU (:mod:`.lockout`): the pitch is a direct measurement of ``phi``."""
+    encoder_reset_s: float = 0.1
+    """Encoder samples rejected without interruption this long re-anchor the encoder offset
+    (slip or flight broke ``x = R theta``)."""
 
     # --- health ------------------------------------------------------------------------------
+    imu_lockout_s: float = 0.25
+    encoder_lockout_s: float = 0.25
+    rtk_lockout_s: float = 1.0
+    """``lockout`` is raised when a sensor still delivering has had no sample accepted for
+    longer than this (the resets above make it a sign of a fault, not of an impact)."""
     encoder_timeout_s: float = 0.05
     imu_timeout_s: float = 0.05
     rtk_timeout_s: float = 0.5
@@ -138,7 +171,9 @@ class EstimatorParams:
             "max_predict_gap_s", "max_predict_step_s", "nis_recent_samples",
             "nis_cap_factor", "diverged_nis_per_dof", "init_sigma_xd_m_s",
             "init_sigma_phid_rad_s", "init_sigma_d_m_s2", "rtk_timeout_s", "imu_timeout_s",
-            "encoder_timeout_s",
+            "encoder_timeout_s", "disturbed_specific_force_m_s2", "imu_reset_s",
+            "encoder_reset_s", "accel_fresh_s", "disturbed_imu_gate_scale", "imu_lockout_s",
+            "encoder_lockout_s", "rtk_lockout_s",
         )  # fmt: skip
         for name in positive:
             value = getattr(self, name)
@@ -147,6 +182,8 @@ class EstimatorParams:
         non_negative = (
             "q_accel_m2_s3", "q_ang_accel_rad2_s3", "q_torque_nm2_s", "q_disturbance_m2_s5",
             "q_encoder_offset_rad2_s", "odometry_slip_fraction", "imu_pitch_bias_sigma_rad",
+            "disturbed_hold_s", "q_accel_disturbed_m2_s3", "q_ang_accel_disturbed_rad2_s3",
+            "q_encoder_offset_disturbed_rad2_s", "q_slip_disturbed_m2_s",
         )  # fmt: skip
         for name in non_negative:
             value = getattr(self, name)
@@ -183,6 +220,10 @@ _PARAM_ROWS: tuple[tuple[str, str, float, float, str], ...] = (
     ("rtk_gate_prob", "EKF_RTK_GATE", 0.9, 0.999999, ""),
     ("rtk_outage_reset_s", "EKF_RTK_OUT_S", 0.1, 60.0, "s"),
     ("rtk_jump_reset_s", "EKF_RTK_JUMP_S", 0.5, 120.0, "s"),
+    ("imu_reset_s", "EKF_IMU_RST_S", 0.01, 5.0, "s"),
+    ("encoder_reset_s", "EKF_ENC_RST_S", 0.01, 5.0, "s"),
+    ("disturbed_specific_force_m_s2", "EKF_DIST_ACC", 0.5, 50.0, "m/s/s"),
+    ("disturbed_hold_s", "EKF_DIST_HOLD", 0.0, 2.0, "s"),
 )
 
 

@@ -7,6 +7,11 @@ Continuous model with state ``s = [x, xd, phi, phid, d, b, c]`` and torque input
     d'    = w_d                         b'    = w_b - (s_e/R) w_s,   x' += w_s (slip)
     c'    = -c / tau_c + w_c            (IMU pitch error, Gauss-Markov)
 
+While the rolling contact is disturbed (impact, flight: :mod:`.contact`) ``w_x``, ``w_phi``,
+``w_b`` and the slip channel take the larger ``*_disturbed`` PSDs of :class:`EstimatorParams`,
+and ``xd' = a_imu + w_x``: the IMU's forward acceleration replaces the rolling model (which
+predicts no flight and no impact), as EKF2/EKF3 predict with the IMU's delta velocities.
+
 ``f, g`` from :meth:`onboard.model.NominalModel.dynamics` (friction and drag folded in).
 Discretised per step ``h``: the mean by constant acceleration over the step
 (``x += xd h + a h^2/2``, ``xd += a h``), the covariance with
@@ -57,18 +62,27 @@ class ProcessModel:
 
     __slots__ = ("_model", "_period", "_count", "_jac", "_qv", "_qw", "_qt", "_qd", "_qb0",
                  "_slip2", "_slip_b", "_tau_c", "_var_c", "_hc", "_fc", "F", "FT", "Q",
-                 "_f_flat", "_q_flat")  # fmt: skip
+                 "_f_flat", "_q_flat", "_rolling_q", "_disturbed_q", "_qs_extra",
+                 "disturbed")  # fmt: skip
 
     def __init__(self, params: EstimatorParams) -> None:
         self._model = NominalModel(params.robot, gravity_factor=params.gravity_factor)
         self._period = params.jacobian_period
         self._count = 0
         self._jac: tuple[float, ...] = (0.0,) * 12
-        self._qv = params.q_accel_m2_s3
-        self._qw = params.q_ang_accel_rad2_s3
         self._qt = params.q_torque_nm2_s
         self._qd = params.q_disturbance_m2_s5
-        self._qb0 = params.q_encoder_offset_rad2_s
+        # (q_accel, q_ang_accel, q_encoder_offset, extra slip) rolling and disturbed
+        self._rolling_q = (params.q_accel_m2_s3, params.q_ang_accel_rad2_s3,
+                           params.q_encoder_offset_rad2_s, 0.0)  # fmt: skip
+        self._disturbed_q = (
+            params.q_accel_m2_s3 + params.q_accel_disturbed_m2_s3,
+            params.q_ang_accel_rad2_s3 + params.q_ang_accel_disturbed_rad2_s3,
+            params.q_encoder_offset_rad2_s + params.q_encoder_offset_disturbed_rad2_s,
+            params.q_slip_disturbed_m2_s,
+        )  # fmt: skip
+        self._qv, self._qw, self._qb0, self._qs_extra = self._rolling_q
+        self.disturbed = False
         self._slip2 = params.odometry_slip_fraction**2
         self._slip_b = -params.encoder_sign / params.robot.radius_m
         self._tau_c = params.imu_pitch_bias_tau_s
@@ -81,22 +95,33 @@ class ProcessModel:
         self._f_flat = self.F.reshape(-1)  # views for one fancy-indexed store per step
         self._q_flat = self.Q.reshape(-1)
 
+    def set_disturbed(self, disturbed: bool) -> None:
+        """Rolling contact broken (:mod:`.contact`): the inflated noises, else the nominal."""
+        if disturbed != self.disturbed:
+            self.disturbed = disturbed
+            q = self._disturbed_q if disturbed else self._rolling_q
+            self._qv, self._qw, self._qb0, self._qs_extra = q
+
     def refresh_jacobian(self) -> None:
         """Recompute the Jacobian at the next step."""
         self._count = 0
 
-    def step(self, s: list[float], tau_nm: float, h_s: float) -> tuple[list[float], list[float]]:
+    def step(
+        self, s: list[float], tau_nm: float, h_s: float, accel_m_s2: float | None = None
+    ) -> tuple[list[float], list[float]]:
         """Propagate ``s`` by ``h_s`` holding ``tau_nm``: ``(new state, state derivative)``.
+        ``accel_m_s2``: the measured forward acceleration (IMU), replacing the rolling model's
+        ``xd`` row while the contact is disturbed.
 
         Also sets :attr:`F` and :attr:`Q` for the covariance step."""
         x, v, phi, w, d, b, c = s
         f1, f2, g1, g2 = self._model.dynamics_tuple(v, phi, w)
-        a = f1 + g1 * tau_nm + d
+        a = f1 + g1 * tau_nm + d if accel_m_s2 is None else accel_m_s2
         al = f2 + g2 * tau_nm
         if self._count == 0:
             self._jac = self._jacobian(v, phi, w, f1, f2, g1, g2)
         self._count = (self._count + 1) % self._period
-        self._fill(tau_nm, h_s, g1, g2, abs(v))
+        self._fill(tau_nm, h_s, g1, g2, abs(v), accel_m_s2 is not None)
         hh = 0.5 * h_s * h_s
         v1 = v + a * h_s
         w1 = w + al * h_s
@@ -123,27 +148,33 @@ class ProcessModel:
             out += [(pf1 - f1) / _EPS, (pf2 - f2) / _EPS, (pg1 - g1) / _EPS, (pg2 - g2) / _EPS]
         return tuple(out)
 
-    def _fill(self, tau: float, h: float, g1: float, g2: float, speed_abs: float) -> None:
-        """``F = I + A h + (A h)^2/2`` and ``Q`` (module docstring) for this step."""
+    def _fill(
+        self, tau: float, h: float, g1: float, g2: float, speed_abs: float, measured: bool
+    ) -> None:
+        """``F = I + A h + (A h)^2/2`` and ``Q`` (module docstring) for this step; ``measured``:
+        the ``xd`` row is the measured acceleration (no state, torque or ``d`` in it)."""
         j = self._jac
         # A rows 1 (xd) and 3 (phid): partials of the accelerations w.r.t. (xd, phi, phid)
         av, bv = j[0] + j[2] * tau, j[1] + j[3] * tau
         ap, bp = j[4] + j[6] * tau, j[5] + j[7] * tau
         aw, bw = j[8] + j[10] * tau, j[9] + j[11] * tau
+        cd = 1.0  # how d enters the xd row
+        if measured:
+            av = ap = aw = g1 = cd = 0.0
         k = 0.5 * h * h
         # F: the entries that differ from the identity (rows xd, phid and their integrals),
         # stored with one fancy-indexed assignment (a numpy __setitem__ per entry costs more)
         self._f_flat[_F_INDEX] = (
-            h + k * av, k * ap, k * aw, k,
+            h + k * av, k * ap, k * aw, k * cd,
             1.0 + h * av + k * (av * av + aw * bv),
             h * ap + k * (av * ap + aw * bp),
             h * aw + k * (av * aw + ap + aw * bw),
-            h + k * av,
+            (h + k * av) * cd,
             k * bv, 1.0 + k * bp, h + k * bw,
             h * bv + k * (bv * av + bw * bv),
             h * bp + k * (bv * ap + bw * bp),
             1.0 + h * bw + k * (bv * aw + bp + bw * bw),
-            k * bv,
+            k * bv * cd,
         )  # fmt: skip
         qt = self._qt
         s11 = self._qv + qt * g1 * g1
@@ -152,10 +183,10 @@ class ProcessModel:
         h3 = h * h * h / 3.0
         qd = self._qd
         # slip: x drifts against the rolling odometry, s (x/R) + b (the encoder) unchanged
-        qs = self._slip2 * speed_abs * speed_abs * h
+        qs = (self._slip2 * speed_abs * speed_abs + self._qs_extra) * h
         q01, q23 = s11 * k, s22 * k
         q02, q03, q13 = s12 * h3, s12 * k, s12 * h
-        q14, q04, q05 = qd * k, qd * h * h * h / 6.0, self._slip_b * qs
+        q14, q04, q05 = qd * k * cd, qd * h * h * h / 6.0 * cd, self._slip_b * qs
         self._q_flat[_Q_INDEX] = (
             s11 * h3 + qs, s11 * h, s22 * h3, s22 * h,
             q01, q01, q23, q23, q02, q02, q03, q03, q03, q03, q13, q13,

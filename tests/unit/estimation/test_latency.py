@@ -17,7 +17,9 @@ def test_latency_compensation_beats_ignoring_latency(sim: Any, nominal: Any) -> 
     rms_comp = sim.rms(compensated.x_m[after] - x)
     rms_ignored = sim.rms(ignored.x_m[after] - x)
     assert rms_comp < 0.25 * rms_ignored  # measured about 2.5 mm vs 80 mm (3 m/s x 25 ms)
-    # with the default gates, ignoring the latency gets many fixes rejected at speed
+    # with the default gates, ignoring the latency gets fixes rejected at speed, in runs that
+    # end in a declared jump (EKF_RTK_JUMP_S, 0.9 s: 18 fixes at 20 Hz)
     gated = sim.replay(streams, compensate_latency=False)
-    assert gated.estimator.stats()["rtk"].rejected > 20
+    assert gated.estimator.stats()["rtk"].rejected >= 18
+    assert gated.estimator.health().rtk_jump_resets >= 1
     assert nominal.estimator.stats()["rtk"].rejected <= 2
