@@ -70,10 +70,17 @@ class SensorInputs:
         heading = math.radians(origin.heading_deg)
         self._forward = (math.cos(heading), math.sin(heading))  # (north, east) of local +x
         self.rtk_lag = ArrivalLag()
+        self.imu_lag = ArrivalLag()
 
     def encoder(self, t_s: float, pos_rad: float, vel_rad_s: float) -> None:
         """Drive 0's relative angle ``theta + phi`` (motor shaft, rad) and rate."""
         self.estimator.update_encoder(t_s, pos_rad, vel_rad_s)
+
+    def imu_measured_at(self, received_at_s: float, device_time_s: float | None) -> float:
+        """When an IMU sample received at ``received_at_s`` was taken: as late as its device
+        clock says it came (:class:`ArrivalLag`; a starved reader hands over old samples, and
+        a stale pitch taken as current would reset the pendulum angle to the past)."""
+        return received_at_s - self.imu_lag.lag_s(received_at_s, device_time_s)
 
     def imu(self, t_s: float, sample: ImuSample) -> None:
         """Pitch and pitch rate of the frame (= ``phi``, ``phid`` with the mounting sign), and

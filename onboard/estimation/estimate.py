@@ -66,7 +66,8 @@ class EstimatorHealth(NamedTuple):
     encoder_calibrated: bool
     """Encoder offset calibrated so that ``theta = x / R``."""
     ready: bool
-    """Initialised, calibrated, covariances below the ready thresholds and not diverged."""
+    """Initialised, calibrated, covariances below the ready thresholds, not diverged, not
+    inconsistent and no sensor locked out."""
     rtk_ok: bool
     imu_ok: bool
     encoder_ok: bool

@@ -348,11 +348,7 @@ class PlanarEstimator:
             or self._mon["encoder"].recent_per_dof() > p.diverged_nis_per_dof
         )
         rtk_ok = init and rtk is not None and t - rtk <= p.rtk_timeout_s
-        ready = (
-            init and self._calibrated and not diverged and not inconsistent
-            and var[IX] < ready_x and var[IXD] < ready_xd and var[IPHI] < ready_phi
-            and var[ID] < ready_d
-        )  # fmt: skip
+
         imu_ok = init and imu is not None and t - imu <= p.imu_timeout_s
         encoder_ok = init and enc is not None and t - enc <= p.encoder_timeout_s
         rejecting_s = sup.rejecting_s(t) if self._t is not None else 0.0
@@ -363,6 +359,11 @@ class PlanarEstimator:
             locked = [name for (name, timer), bound in zip(timers.items(), bounds, strict=True)
                       if timer.unaccepted_s(last[name]) > bound]  # fmt: skip
             lockout = ",".join(locked)
+        ready = (
+            init and self._calibrated and not diverged and not inconsistent and not lockout
+            and var[IX] < ready_x and var[IXD] < ready_xd and var[IPHI] < ready_phi
+            and var[ID] < ready_d
+        )  # fmt: skip
         return EstimatorHealth(  # positional, in field order (keywords cost ~1 us more)
             init, self._calibrated, ready, rtk_ok, imu_ok, encoder_ok, init and not rtk_ok,
             diverged, inconsistent, enc, imu, rtk, rejecting_s, sup.reacquire_resets,
@@ -533,7 +534,7 @@ class PlanarEstimator:
         the odometry reading ``s (x/R + phi) + b`` is unchanged."""
         xs, p = self._xs, self.params
         age = max(0.0, (self._t if self._t is not None else t_m) - t_m)
-        if age > p.fresh_window_s:
+        if age > p.imu_reset_max_age_s:
             self._mon["imu"].ignored += 1
             return Fusion.IGNORED
         s, r = p.encoder_sign, self._radius_m

@@ -135,6 +135,9 @@ class EstimatorParams:
     imu_reset_s: float = 0.05
     """IMU samples rejected without interruption this long reset ``phi`` and ``phid`` from the
     IMU (:mod:`.lockout`): the pitch is a direct measurement of ``phi``."""
+    imu_reset_max_age_s: float = 0.05
+    """An IMU sample older than this (a late reader) resets nothing: referred to now by its
+    rate only, a stale pitch would move ``phi`` to the past."""
     encoder_reset_s: float = 0.1
     """Encoder samples rejected without interruption this long re-anchor the encoder offset
     (slip or flight broke ``x = R theta``)."""
@@ -172,8 +175,8 @@ class EstimatorParams:
             "nis_cap_factor", "diverged_nis_per_dof", "init_sigma_xd_m_s",
             "init_sigma_phid_rad_s", "init_sigma_d_m_s2", "rtk_timeout_s", "imu_timeout_s",
             "encoder_timeout_s", "disturbed_specific_force_m_s2", "imu_reset_s",
-            "encoder_reset_s", "accel_fresh_s", "disturbed_imu_gate_scale", "imu_lockout_s",
-            "encoder_lockout_s", "rtk_lockout_s",
+            "encoder_reset_s", "imu_reset_max_age_s", "accel_fresh_s",
+            "disturbed_imu_gate_scale", "imu_lockout_s", "encoder_lockout_s", "rtk_lockout_s",
         )  # fmt: skip
         for name in positive:
             value = getattr(self, name)

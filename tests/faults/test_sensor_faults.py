@@ -84,7 +84,7 @@ def test_given_an_imu_dropout_then_a_5_s_rtk_outage_then_it_dead_reckons_through
 def test_given_a_2_m_rtk_jump_then_it_is_rejected_then_reset_without_a_torque_spike(
     rig: Any
 ) -> None:
-    jump_reset_s = 5.0  # EKF_RTK_JUMP_S: rejected for this long, the jump is declared
+    jump_reset_s = 0.9  # EKF_RTK_JUMP_S: rejected for this long, the jump is declared
     out = drive_through(rig, FAULT_S + jump_reset_s + 2.0, "--rtk-jump", f"{FAULT_S}:2.0")
     t = out.log["t_s"]
     err = out.log["x_m"] - out.truth_at("x_m", t)
