@@ -26,6 +26,8 @@ from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkRea
 from onboard.errors import ConfigError
 from onboard.estimation import PlanarEstimator
 from onboard.estimation.params import estimator_params, estimator_params_from_store
+from onboard.estimator_failsafe import EKF_FAILSAFE_PARAMS
+from onboard.failure_injection import FAILURE_PARAMS
 from onboard.log import LogWriter
 from onboard.loop import LOOP_PARAMS, ControlLoop
 from onboard.mavlink.endpoint import MavlinkEndpoint
@@ -103,7 +105,7 @@ def all_params() -> ParamStore:
     """Every parameter of the vehicle, registered in one store."""
     store = ParamStore()
     for group in (controller_params(), SAFETY_PARAMS, MODE_PARAMS, LOOP_PARAMS,
-                  estimator_params()):
+                  estimator_params(), EKF_FAILSAFE_PARAMS, FAILURE_PARAMS):
         store.register(group)
     return store
 

@@ -22,7 +22,9 @@ from onboard.control.params import make_controller_from_params
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
 from onboard.drivers.drive_types import DriveSnapshot
 from onboard.errors import CommandError, SpherePilotError
-from onboard.estimation import EstimatorHealth, PlanarEstimator
+from onboard.estimation import Estimate, EstimatorHealth, PlanarEstimator
+from onboard.estimator_failsafe import EstimatorFailsafe, RawSensors, ekf_failsafe_config
+from onboard.failure_injection import FailureInjector
 from onboard.mavlink.vehicle_api import (
     ACCEPTED,
     DENIED,
@@ -106,6 +108,9 @@ class Vehicle:
         self._controller_stale = False
         params.subscribe("", self._on_param_change)
         self.failsafes = Failsafes(safety_config(params))
+        self.ekf_failsafe = EstimatorFailsafe(ekf_failsafe_config(params),
+                                              encoder_sign=config.mounting.encoder_sign)
+        self.failures = FailureInjector()
         self._gcs_heard_at: float | None = None
         self._t_s = 0.0
         self._torque_nm = 0.0
@@ -118,7 +123,8 @@ class Vehicle:
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
         self.loop_healthy = True
-        self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan}
+        self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan,
+                    "imu_rate_rad_s": math.nan, "imu_t_s": -math.inf}
         self._disarm_request: str | None = None
         self._idle_heartbeat = -1  # drive 0 heartbeat count at the last IDLE re-sent
         self._warned_inconsistent = False
@@ -128,6 +134,7 @@ class Vehicle:
     def _on_param_change(self, name: str, value: float) -> None:
         with self._lock:
             self.failsafes.config = safety_config(self.params)
+            self.ekf_failsafe.config = ekf_failsafe_config(self.params)
             if name == "CTL_TYPE" or name.split("_")[0] in ("FAI", "HSMC", "AHSMC", "PID"):
                 if self.armed:
                     self._controller_stale = True
@@ -161,8 +168,10 @@ class Vehicle:
                 self._statustext(2, f"Failsafe: {self._disarm_request}: disarming")
                 self._disarm()
             self._disarm_request = None
+            raw = self._raw_sensors()
             if self.armed:
-                self._run_failsafes(health, estimate.xd_m_s, estimate.phi_rad)
+                self._watch_estimator(t_s, estimate, raw)
+                self._run_failsafes(health, estimate.xd_m_s, estimate.phi_rad, raw)
             if self.mode.finished:
                 self._switch(self.hold, t_s)
             self._follow_rtk_events(estimate.health)
@@ -173,7 +182,9 @@ class Vehicle:
                     self._mode_started = True
                 self._reference = self.mode.update(t_s, planar)
             torque, self._diagnostics = 0.0, {}
-            if self.armed:
+            if self.armed and self.ekf_failsafe.engaged:
+                torque, self._diagnostics = self._brake_on_raw_sensors(t_s, raw)
+            elif self.armed:
                 try:
                     torque, self._diagnostics = self.controller.step(
                         planar, self._reference, self.dt_s
@@ -228,19 +239,29 @@ class Vehicle:
             if velocity is None:
                 velocity = 0.0
             self.raw["enc_pos_rad"], self.raw["enc_vel_rad_s"] = position, velocity
-            self.inputs.encoder(t_s, position, velocity)
+            encoder = self.failures.encoder(position, velocity)
+            if encoder is not None:
+                self.inputs.encoder(t_s, *encoder)
         if self.devices.imu is not None:
             imu = self.devices.imu.latest()
             if imu is not None and imu.sequence != self._seen["imu"]:
                 self._seen["imu"] = imu.sequence
+                measured_at_s = self.inputs.imu_measured_at(t_s, imu.device_time_s)
                 if imu.sample.euler is not None:
                     self.raw["imu_pitch_rad"] = imu.sample.euler.pitch_rad
-                self.inputs.imu(t_s, imu.sample)
+                    self.raw["imu_t_s"] = measured_at_s
+                rate = imu.sample.rate_of_turn_rad_s
+                self.raw["imu_rate_rad_s"] = rate.y if rate is not None else math.nan
+                sample = self.failures.imu(imu.sample)
+                if sample is not None:
+                    self.inputs.imu(measured_at_s, sample)
         if self.devices.rtk is not None:
             fix = self.devices.rtk.latest()
             if fix.gga is not None and fix.gga_rx_time_s != self._seen["rtk"]:
                 self._seen["rtk"] = fix.gga_rx_time_s or 0.0
-                self.inputs.rtk(t_s, fix.gga, fix.vtg, fix.gst)
+                injected = self.failures.rtk((fix.gga, fix.vtg, fix.gst))
+                if injected is not None:
+                    self.inputs.rtk(t_s, *injected)
 
     def _health(self, snaps: list[DriveSnapshot] | None = None) -> VehicleHealth:
         """Health now; ``snaps`` are this tick's drive snapshots (taken now if None)."""
@@ -255,7 +276,44 @@ class Vehicle:
             est.inconsistent, quality, self.loop_healthy,
         )  # fmt: skip
 
-    def _run_failsafes(self, health: VehicleHealth, speed: float, lean: float) -> None:
+    def _raw_sensors(self) -> RawSensors:
+        """The raw IMU and encoder samples with the mounting signs (the estimator failsafe's)."""
+        raw, sign = self.raw, self.config.mounting.imu_pitch_sign
+        return RawSensors(raw["imu_t_s"], sign * raw["imu_pitch_rad"],
+                          sign * raw["imu_rate_rad_s"], raw["enc_vel_rad_s"])  # fmt: skip
+
+    def _watch_estimator(self, t_s: float, estimate: Estimate, raw: RawSensors) -> None:
+        """Engage the estimator failsafe when the estimate cannot be trusted (HOLD, braking on
+        the raw sensors: :mod:`onboard.estimator_failsafe`)."""
+        reason = self.ekf_failsafe.check(t_s, estimate, raw)
+        if reason is None:
+            return
+        self._statustext(2, f"EKF failsafe: {reason}: braking to a stop on raw sensors")
+        log.warning("estimator failsafe at %.3f s: %s", t_s, reason)
+        self._switch(self.hold, t_s)
+
+    def _brake_on_raw_sensors(self, t_s: float, raw: RawSensors) -> tuple[float, dict[str, float]]:
+        """The estimator failsafe's torque; disarm once stopped, or at once without raw data."""
+        fs = self.ekf_failsafe
+        if not fs.raw_usable(t_s, raw):
+            self._statustext(2, "EKF failsafe: no raw IMU or encoder data: disarming")
+            self._disarm()
+            return 0.0, {}
+        torque, diagnostics = fs.step(t_s, self.dt_s, raw)
+        if fs.stopped(t_s):
+            self._statustext(2, "EKF failsafe: stopped: disarming")
+            self._disarm()
+            return 0.0, {}
+        return torque, diagnostics
+
+    def _run_failsafes(
+        self, health: VehicleHealth, speed: float, lean: float, raw: RawSensors
+    ) -> None:
+        """The vehicle's failsafes; while the estimator failsafe brakes, they judge the raw
+        speed and lean (the estimate is what failed)."""
+        if self.ekf_failsafe.engaged:
+            health = replace(health, estimator_diverged=False)
+            speed, lean = self.ekf_failsafe.raw_speed_m_s(raw), raw.phi_rad
         silence = None
         if self._gcs_heard_at is not None:
             silence = self._wall_fn() - self._gcs_heard_at
@@ -283,6 +341,7 @@ class Vehicle:
 
     def _disarm(self) -> None:
         self.armed = False
+        self.ekf_failsafe.reset()
         self._torque_nm = 0.0
         self._telemetry = replace(self._telemetry, armed=False, system_status=MAV_STATE_STANDBY)
         # IDLE cuts the motor; the tick sends 0 N m every period from now on. No extra torque
@@ -365,6 +424,17 @@ class Vehicle:
     def mission(self) -> Mission:
         return self.auto.mission
 
+    def inject_failure(self, unit: float, kind: float, instance: float) -> CommandOutcome:
+        if self.params.get("SYS_FAILURE_EN") < 1.0:
+            return CommandOutcome(DENIED, "Failure injection disabled (SYS_FAILURE_EN 0)")
+        with self._lock:
+            reason = self.failures.inject(unit, kind, instance)
+            if reason is not None:
+                return CommandOutcome(DENIED, f"Failure injection: {reason}")
+            text = f"Failure injected into the estimator: {self.failures.describe(unit)}"
+        log.warning(text)
+        return CommandOutcome(ACCEPTED, text)
+
     def gcs_heartbeat(self, wall_time_s: float) -> None:
         self._gcs_heard_at = wall_time_s
 
@@ -383,7 +453,7 @@ class Vehicle:
         drive = (snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes
                  else self.devices.drives.snapshot(LONG_AXIS_NODE))
         status = MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
-        if health.estimator_diverged or not all(health.drives_healthy):
+        if health.estimator_diverged or not all(health.drives_healthy) or self.ekf_failsafe.engaged:
             status = MAV_STATE_CRITICAL if self.armed else status
         imu_snap = self.devices.imu.snapshot() if self.devices.imu is not None else None
         sensors = SensorHealth(
@@ -393,7 +463,8 @@ class Vehicle:
             gps_healthy=health.rtk_fix_quality >= self.failsafes.config.rtk_fix_min,
             motors_present=all(health.drives_found),
             motors_healthy=all(health.drives_healthy) and not any(health.drive_errors),
-            estimator_healthy=est.health.ready and not est.health.diverged,
+            estimator_healthy=(est.health.ready and not est.health.diverged
+                               and not self.ekf_failsafe.engaged),
         )
         return replace(
             self._telemetry,

@@ -3,7 +3,8 @@
 Supported: ARM_DISARM 400 (param2 21196 = force), DO_SET_MODE 176 (param1 base mode with
 CUSTOM_MODE_ENABLED, param2 Rover mode number), DO_CHANGE_SPEED 178 (param2 m/s, -1 = no
 change), MISSION_START 300 (whole mission: param1 = 0), SET_MESSAGE_INTERVAL 511,
-REQUEST_MESSAGE 512, REQUEST_AUTOPILOT_CAPABILITIES 520; anything else is UNSUPPORTED. A
+REQUEST_MESSAGE 512, REQUEST_AUTOPILOT_CAPABILITIES 520, INJECT_FAILURE 420 (param1 unit,
+param2 type, param3 instance; with SYS_FAILURE_EN); anything else is UNSUPPORTED. A
 non-finite value in a parameter the command uses is DENIED. The vehicle decides (its
 CommandOutcome); its text goes out as STATUSTEXT (WARNING when refused, INFO otherwise).
 """
@@ -36,6 +37,7 @@ CMD_MISSION_START = mavlink2.MAV_CMD_MISSION_START
 CMD_SET_INTERVAL = mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
 CMD_REQUEST_MESSAGE = mavlink2.MAV_CMD_REQUEST_MESSAGE
 CMD_REQUEST_CAPS = mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+CMD_INJECT_FAILURE = mavlink2.MAV_CMD_INJECT_FAILURE
 
 # SET_POSITION_TARGET_LOCAL_NED.type_mask bits (1 = ignore the field)
 _POS_IGNORE = 0x1 | 0x2 | 0x4
@@ -102,6 +104,7 @@ class CommandService:
             CMD_SET_INTERVAL: ((0, 1), self._set_interval),
             CMD_REQUEST_MESSAGE: ((0,), self._request_message),
             CMD_REQUEST_CAPS: ((0,), self._request_caps),
+            CMD_INJECT_FAILURE: ((0, 1, 2), self._inject_failure),
         }
 
     def handlers(self) -> dict[str, Callable[[Inbound], None]]:
@@ -196,6 +199,9 @@ class CommandService:
         if not messages:
             return CommandOutcome(FAILED), []  # e.g. GLOBAL_POSITION_INT with no position
         return CommandOutcome(ACCEPTED), messages
+
+    def _inject_failure(self, p: Sequence[float]) -> Result:
+        return self._vehicle.inject_failure(p[0], p[1], p[2]), []
 
     def _request_caps(self, _p: Sequence[float]) -> Result:
         return CommandOutcome(ACCEPTED), [tm.autopilot_version(self._uid)]

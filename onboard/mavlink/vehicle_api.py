@@ -103,6 +103,10 @@ class VehicleCommands(Protocol):
 
     def mission(self) -> Mission: ...
 
+    def inject_failure(self, unit: float, kind: float, instance: float) -> CommandOutcome:
+        """MAV_CMD_INJECT_FAILURE into the estimator's inputs (:mod:`onboard.failure_injection`)."""
+        ...
+
     def gcs_heartbeat(self, wall_time_s: float) -> None:
         """A GCS heartbeat arrived (feeds the GCS failsafe). ``wall_time_s`` is the endpoint's
         real-time clock (its ``time_fn``, ``time.monotonic`` by default), never simulated time.

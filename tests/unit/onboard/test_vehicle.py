@@ -154,3 +154,15 @@ def test_given_a_disarmed_vehicle_whose_drive_stays_armed_then_idle_is_sent_agai
     drives.axis_state, drives.heartbeats = 1, 7
     vehicle.tick(0.006)
     assert drives.commands.count(("state", 1)) == 2
+
+
+def test_failure_injection_is_refused_unless_sys_failure_en() -> None:
+    vehicle, _, _ = make_vehicle()
+    gyro, off = 0, 1  # FAILURE_UNIT_SENSOR_GYRO, FAILURE_TYPE_OFF
+    refused = vehicle.inject_failure(gyro, off, 0)
+    assert refused.result == DENIED and "SYS_FAILURE_EN" in (refused.text or "")
+    assert not vehicle.failures.active
+    vehicle.params.set("SYS_FAILURE_EN", 1.0)
+    accepted = vehicle.inject_failure(gyro, off, 0)
+    assert accepted.result == ACCEPTED and vehicle.failures.active
+    assert accepted.text == "Failure injected into the estimator: IMU OFF"
