@@ -25,6 +25,7 @@ from onboard.errors import CommandError, SpherePilotError
 from onboard.estimation import Estimate, EstimatorHealth, PlanarEstimator
 from onboard.estimator_failsafe import EstimatorFailsafe, RawSensors, ekf_failsafe_config
 from onboard.failure_injection import FailureInjector
+from onboard.mavlink.estimator_status import estimator_status
 from onboard.mavlink.vehicle_api import (
     ACCEPTED,
     DENIED,
@@ -489,6 +490,8 @@ class Vehicle:
             reference_v_m_s=self._reference.xd_m_s,
             reference_phi_rad=self._balance.balance_angle_rad(self._reference.xd_m_s),
             sensors=sensors,
+            estimator=estimator_status(est, self.estimator.stats(), self.estimator.params,
+                                       self.ekf_failsafe.engaged),
             controller=self.controller.name,
             diagnostics=tuple((k[:10], v) for k, v in self._diagnostics.items()),
         )

@@ -30,6 +30,7 @@ MSG_GLOBAL_POSITION_INT = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 MSG_BATTERY_STATUS = mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS
 MSG_NAMED_VALUE_FLOAT = mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
 MSG_AUTOPILOT_VERSION = mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+MSG_ESTIMATOR_STATUS = mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS
 
 DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_HEARTBEAT: 1.0,
@@ -40,6 +41,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_GLOBAL_POSITION_INT: 5.0,
     MSG_BATTERY_STATUS: 1.0,
     MSG_NAMED_VALUE_FLOAT: 10.0,
+    MSG_ESTIMATOR_STATUS: 5.0,
 }
 """Streams sent without being asked (Hz); every one of them can be re-timed or disabled."""
 MIN_INTERVAL_US = 5_000  # 200 Hz
@@ -183,6 +185,16 @@ def global_position_int(t: Telemetry) -> Message | None:
     )
 
 
+def estimator_status(t: Telemetry) -> Message:
+    """ESTIMATOR_STATUS: the EKF's solution flags and test ratios (MAVProxy's and QGC's EKF
+    status; the pendulum angle is the "attitude", the forward axis the horizontal plane)."""
+    e = t.estimator
+    return _S.MAVLink_estimator_status_message(
+        int(max(0.0, t.time_s) * 1e6), e.flags, _f(e.vel_ratio), _f(e.pos_horiz_ratio),
+        0.0, 0.0, 0.0, 0.0, _f(e.pos_horiz_accuracy_m), 0.0,
+    )  # fmt: skip
+
+
 def battery_status(t: Telemetry) -> Message:
     voltages = [UINT16_MAX] * 10
     voltages[0] = _clamp_int(t.battery_voltage_v * 1000.0, 0, UINT16_MAX - 1, UINT16_MAX)
@@ -270,6 +282,7 @@ BUILDERS: dict[int, _Builder] = {
     MSG_GPS_RAW_INT: _one(gps_raw_int),
     MSG_GLOBAL_POSITION_INT: _one(global_position_int),
     MSG_BATTERY_STATUS: _one(battery_status),
+    MSG_ESTIMATOR_STATUS: _one(estimator_status),
     MSG_NAMED_VALUE_FLOAT: lambda t, _errors: named_value_floats(t),
 }
 """Every message that can be streamed or requested from the snapshot."""

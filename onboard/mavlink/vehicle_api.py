@@ -42,6 +42,17 @@ class SensorHealth:
 
 
 @dataclass(frozen=True, slots=True)
+class EstimatorStatus:
+    """ESTIMATOR_STATUS: ``flags`` (ESTIMATOR_STATUS_FLAGS) and the innovation test ratios
+    (recent NIS over the gate: above 1 the sensor fails its check), as EKF3 reports them."""
+
+    flags: int = 0
+    vel_ratio: float = 0.0
+    pos_horiz_ratio: float = 0.0
+    pos_horiz_accuracy_m: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
 class Telemetry:
     """One tick's published state (all fields plain numbers, safe to read from any thread)."""
 
@@ -79,6 +90,7 @@ class Telemetry:
     loop_overruns: int = 0
     loop_load_pct: float = 0.0
     sensors: SensorHealth = field(default_factory=SensorHealth)
+    estimator: EstimatorStatus = field(default_factory=lambda: EstimatorStatus())
     controller: str = "fai-hsmc"
     diagnostics: tuple[tuple[str, float], ...] = ()
     """Controller internals (names <= 10 chars) for NAMED_VALUE_FLOAT."""
