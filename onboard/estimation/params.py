@@ -32,6 +32,12 @@ class EstimatorParams:
     """White angular-acceleration noise on the ``phid`` row, (rad/s^2)^2/Hz."""
     q_torque_nm2_s: float = 1.0e-3
     """White torque error (motor lag, ripple) entering both rows through ``g``, (N m)^2/Hz."""
+    torque_error_fraction: float = 0.1
+    """Relative error ``k`` of the model's torque response (masses and inertias +-10 %): the
+    torque noise PSD grows by ``(k tau)^2 T``, an error of ``k tau`` held for ``T``. Without
+    it a hard acceleration's model error went into the IMU pitch error ``c`` (3 deg)."""
+    torque_error_time_s: float = 1.0
+    """``T`` above: how long such an error persists (s)."""
     q_disturbance_m2_s5: float = 0.05
     """Random walk of the disturbance acceleration ``d``, (m/s^2)^2/s."""
     q_encoder_offset_rad2_s: float = 1.0e-8
@@ -185,6 +191,7 @@ class EstimatorParams:
         non_negative = (
             "q_accel_m2_s3", "q_ang_accel_rad2_s3", "q_torque_nm2_s", "q_disturbance_m2_s5",
             "q_encoder_offset_rad2_s", "odometry_slip_fraction", "imu_pitch_bias_sigma_rad",
+            "torque_error_fraction", "torque_error_time_s",
             "disturbed_hold_s", "q_accel_disturbed_m2_s3", "q_ang_accel_disturbed_rad2_s3",
             "q_encoder_offset_disturbed_rad2_s", "q_slip_disturbed_m2_s",
         )  # fmt: skip

@@ -19,7 +19,7 @@ Discretised per step ``h``: the mean by constant acceleration over the step
 ``f`` and ``g``, refreshed every ``jacobian_period`` steps; the torque enters every step) and
 
     Q = [[S h^3/3, S h^2/2], [S h^2/2, S h]]   over (x, phi | xd, phid),
-    S = diag(q_accel, q_ang_accel) + q_torque g g',   Q_dd = q_d h,   Q_bb = q_b h,
+    S = diag(q_accel, q_ang_accel) + (q_torque + k^2 T tau^2) g g',   Q_dd = q_d h,   Q_bb = q_b h,
     F_cc = exp(-h / tau_c),   Q_cc = sigma_c^2 (1 - F_cc^2)   (exact discretisation of ``c``)
 
 (the continuous-white-acceleration form), plus the slip channel
@@ -62,7 +62,7 @@ class ProcessModel:
 
     __slots__ = ("_model", "_period", "_count", "_jac", "_qv", "_qw", "_qt", "_qd", "_qb0",
                  "_slip2", "_slip_b", "_tau_c", "_var_c", "_hc", "_fc", "F", "FT", "Q",
-                 "_f_flat", "_q_flat", "_rolling_q", "_disturbed_q", "_qs_extra",
+                 "_f_flat", "_q_flat", "_rolling_q", "_disturbed_q", "_qs_extra", "_qt_rel",
                  "disturbed")  # fmt: skip
 
     def __init__(self, params: EstimatorParams) -> None:
@@ -71,6 +71,7 @@ class ProcessModel:
         self._count = 0
         self._jac: tuple[float, ...] = (0.0,) * 12
         self._qt = params.q_torque_nm2_s
+        self._qt_rel = params.torque_error_fraction**2 * params.torque_error_time_s
         self._qd = params.q_disturbance_m2_s5
         # (q_accel, q_ang_accel, q_encoder_offset, extra slip) rolling and disturbed
         self._rolling_q = (params.q_accel_m2_s3, params.q_ang_accel_rad2_s3,
@@ -176,7 +177,7 @@ class ProcessModel:
             1.0 + h * bw + k * (bv * aw + bp + bw * bw),
             k * bv * cd,
         )  # fmt: skip
-        qt = self._qt
+        qt = self._qt + self._qt_rel * tau * tau  # the torque response's relative error
         s11 = self._qv + qt * g1 * g1
         s22 = self._qw + qt * g2 * g2
         s12 = qt * g1 * g2

@@ -134,7 +134,10 @@ def test_persistent_imu_disagreement_flags_an_inconsistency(sim: Any) -> None:
     run = sim.replay(imu_pitch=stuck, t_end_s=4.0)
     health = run.estimator.health()
     assert health.inconsistent and not health.diverged and not health.ready
-    assert run.estimator.stats()["imu"].rejected > 300
+    # each run of rejections ends in a lockout reset (EKF_IMU_RST_S) onto the stuck pitch,
+    # which the model then pulls away from again: runs of rejections, not every sample
+    assert run.estimator.stats()["imu"].rejected > 100
+    assert health.imu_resets >= 3
     assert run.ready[sim.truth.index(2.9)]
 
 
