@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from importlib.metadata import PackageNotFoundError, version
 from typing import NoReturn
 
-from ground import cli_logs, cli_params, commands, keygen, run_command
+from ground import cli_logs, cli_params, commands, demo_command, keygen, run_command
 from ground.cli_common import PROG, add_json, add_link_options, emit, vehicle_link
 from ground.errors import EXIT_USAGE, GcsError, InputError
 from ground.profile import Profile, ProfileError, load_profile
@@ -254,7 +254,9 @@ def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
                     "Start spherepilot-sim serve and the onboard service as processes on this "
                     "machine, run the experiment (or --profile FILE) through the whole stack "
                     "(CAN, serial, MAVLink), plot it, leave the run in the catalog, stop "
-                    "everything.")
+                    "everything. The simulator's truth log gives the indicators of the true "
+                    "state beside telemetry's, the estimation error and a lost robot "
+                    "(pendulum past 150 deg) that telemetry cannot see.")
     _experiment_args(p, default_exp=1)
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", dest="realtime", action="store_false", default=False,
@@ -264,7 +266,11 @@ def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
     p.add_argument("--seed", type=_seed_arg, default=0,
                    help="the simulator's sensor-noise seed (default 0; the desk experiment's "
                         "--sensors noisy --seed N replays the same sensors in-process)")
-    p.set_defaults(handler=run_command.demo_handler)
+    p.add_argument("--gains", metavar="FILE", default=None,
+                   help="set the controller's gains first: a TOML gains file (e.g. "
+                        "docs/gains/pid.toml, converted by spherepilot-sim tune --convert) or "
+                        "a .parm file (default: the vehicle's parameters)")
+    p.set_defaults(handler=demo_command.demo_handler)
 
 
 def build_parser() -> argparse.ArgumentParser:

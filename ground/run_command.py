@@ -12,26 +12,18 @@ distance segments) instead of an experiment; its indicators are per segment and 
 against the vehicle's own reference (``ground.analysis.profile_metrics``). A refused upload
 (MISSION_ACK with a MAV_MISSION_RESULT) fails the run before anything is armed.
 
-``demo``: the same against the simulator and the onboard service started here as PROCESSES
-(``python -m sim_bridge.cli serve`` and ``python -m onboard run``; never imported), all of which
-are stopped in a ``finally``.
+``demo`` (``ground.demo_command``) drives the same :func:`execute_run` against the simulator
+and the onboard service it starts as processes.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
-import select
-import shutil
-import signal
-import socket
-import subprocess
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,7 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from ground import commands
 from ground.cli_common import PROG, emit, finite, link_options
 from ground.errors import GcsError, InputError, NoReplyError, RefusedError
-from ground.link import Link, LinkOptions
+from ground.link import Link
 from ground.mavtypes import Message
 from ground.mission_client import MissionClient, MissionItem
 from ground.params_client import ParamClient
@@ -59,8 +51,6 @@ ARM_READY_TIMEOUT_S = 40.0
 ARM_RETRY_S = 0.5
 END_MARGIN_S = 3.0  # vehicle seconds past the profile before we stop it ourselves
 TAIL_S = 0.5  # keep logging this long after the disarm (last heartbeats, texts)
-DEMO_START_TIMEOUT_S = 30.0
-STOP_WAIT_S = 10.0
 
 
 class StageError(GcsError):
@@ -226,9 +216,11 @@ def _profile_plan(profile: Profile) -> _Plan:
 
 def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, controller: str | None,
                 *, profile: Profile | None = None,
-                extra_parameters: dict[str, Any] | None = None) -> dict[str, Any]:
+                extra_parameters: dict[str, Any] | None = None,
+                param_values: Mapping[str, float] | None = None) -> dict[str, Any]:
     """The whole run on an open link: the paper's ``experiment`` or, instead, a speed
-    ``profile``; returns the indicator report (+ run_id, tlog)."""
+    ``profile``; ``param_values`` (e.g. a gains file's) are set before ``CTL_TYPE``. Returns
+    the indicator report (+ run_id, tlog)."""
     from ground.analysis.telemetry import TelemetryError
 
     if (profile is None) == (experiment is None):
@@ -236,6 +228,8 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
     plan = _profile_plan(profile) if profile is not None else _experiment_plan(int(
         experiment or 0))
     params = ParamClient(link)
+    for param, value in (param_values or {}).items():
+        params.set(param, float(value))
     if controller is not None:
         params.set("CTL_TYPE", float(CONTROLLERS[controller]))
         name = controller
@@ -319,15 +313,25 @@ def print_report(args: argparse.Namespace, report: dict[str, Any]) -> None:
     from ground.analysis.paper import paper_results
     from ground.analysis.profile_metrics import format_profile_report
 
-    table = (format_profile_report(report) if report.get("segments") is not None
-             else format_table([report], paper_results()))
+    truth = report.get("truth")
+    if report.get("segments") is not None:
+        table = format_profile_report(report)
+    elif isinstance(truth, dict):
+        seen = {k: v for k, v in report.items() if k not in ("lost", "lost_at_s")}
+        table = format_table([seen, truth], paper_results(), share_paper=True)
+    else:
+        table = format_table([report], paper_results())
+    if "estimation_error" in report:
+        from ground.analysis.truth import format_truth_notes
+
+        table += "\n" + format_truth_notes(report)
     human = table + f"\nrun {report.get('run_id')}  tlog {report.get('tlog')}"
     if report.get("plot"):
         human += f"\nplot {report['plot']}"
     emit(args, finite(report), human)
 
 
-def _check_controller(args: argparse.Namespace) -> None:
+def check_controller(args: argparse.Namespace) -> None:
     if args.controller is not None and args.controller not in CONTROLLERS:
         raise InputError(f"unknown controller {args.controller!r}: "
                          f"choose {', '.join(CONTROLLERS)}")
@@ -335,7 +339,7 @@ def _check_controller(args: argparse.Namespace) -> None:
 
 def run_handler(args: argparse.Namespace) -> int:
     """``spherepilot-gcs run``."""
-    _check_controller(args)
+    check_controller(args)
     with open_catalog(args) as catalog:
         link = Link.connect(link_options(args))
         try:
@@ -344,158 +348,12 @@ def run_handler(args: argparse.Namespace) -> int:
         finally:
             link.close()
     print_report(args, report)
-    return _exit_status(report)
+    return exit_status(report)
 
 
-def _exit_status(report: dict[str, Any]) -> int:
+def exit_status(report: dict[str, Any]) -> int:
     """0, or 1 (after the report) when the vehicle cut the experiment short."""
     if report.get("ended_early"):
         say(f"run {report.get('run_id')} failed: {report['ended_early']}")
         return 1
     return 0
-
-
-# --- demo --------------------------------------------------------------------------------------
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (FileNotFoundError, IndexError):
-        return False
-    except OSError:
-        return True
-
-
-def _stop_process(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(STOP_WAIT_S)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    if proc.stdout is not None:
-        proc.stdout.close()
-
-
-def _stop_pid(pid: int) -> None:
-    """A process the simulator started for us (its bus hub), if it outlived the simulator."""
-    if not _alive(pid):
-        return
-    with contextlib.suppress(ProcessLookupError):
-        os.kill(pid, signal.SIGTERM)
-    deadline = time.monotonic() + STOP_WAIT_S
-    while _alive(pid) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    if _alive(pid):
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(pid, signal.SIGKILL)
-
-
-def _tail(path: Path, n: int = 600) -> str:
-    try:
-        return " | ".join(path.read_text(errors="replace")[-n:].splitlines())
-    except OSError:
-        return ""
-
-
-@contextlib.contextmanager
-def demo_stack(workdir: Path, realtime: bool, seed: int = 0) -> Iterator[str]:
-    """Start the simulator and the onboard service; yield the GCS URL; stop everything."""
-    procs: list[subprocess.Popen[bytes]] = []
-    hub_pids: list[int] = []
-    endpoints = workdir / "endpoints.json"
-    try:
-        serve_err = workdir / "serve.stderr"
-        with open(serve_err, "wb") as err:
-            serve = subprocess.Popen(
-                [sys.executable, "-m", "sim_bridge.cli", "serve",
-                 "--realtime" if realtime else "--lockstep", "--course", "paper",
-                 "--seed", str(seed), "--endpoints", str(endpoints)],
-                stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL)
-        procs.append(serve)
-        assert serve.stdout is not None
-        ready, _, _ = select.select([serve.stdout], [], [], DEMO_START_TIMEOUT_S)
-        line = serve.stdout.readline() if ready else b""
-        if not line:
-            raise StageError(f"the simulator did not start: {_tail(serve_err)}")
-        info = json.loads(line)
-        if isinstance(info, dict) and isinstance(info.get("hub_pid"), int):
-            hub_pids.append(int(info["hub_pid"]))
-        say(f"simulator running (pid {serve.pid})")
-        port = free_udp_port()
-        onboard_err = workdir / "onboard.stderr"
-        with open(onboard_err, "wb") as err:
-            onboard = subprocess.Popen(
-                [sys.executable, "-m", "onboard", "run", "--sim-endpoints", str(endpoints),
-                 "--mavlink", f"udpout:127.0.0.1:{port}", "--params", str(workdir / "p.parm"),
-                 "--log-dir", str(workdir / "logs")],
-                stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL)
-        procs.append(onboard)
-        say(f"onboard service running (pid {onboard.pid}), MAVLink on udp port {port}")
-        try:
-            yield f"udpin:127.0.0.1:{port}"
-        except GcsError as exc:
-            if onboard.poll() is not None:
-                raise StageError(f"{exc.message} (the onboard service exited "
-                                 f"{onboard.returncode}: {_tail(onboard_err)})") from exc
-            raise
-    finally:
-        for proc in reversed(procs):
-            _stop_process(proc)
-        for pid in hub_pids:
-            _stop_pid(pid)
-        say("demo processes stopped")
-
-
-def demo_handler(args: argparse.Namespace) -> int:
-    """``spherepilot-gcs demo``."""
-    from ground.analysis.telemetry import TelemetryError
-    from ground.run_traces import plot_traced_run
-
-    _check_controller(args)
-    profile = getattr(args, "profile", None)
-    experiment = None if profile is not None else args.exp
-    began = time.monotonic()
-    workdir = Path(tempfile.mkdtemp(prefix="spherepilot-demo-"))
-    keep = False
-    try:
-        with open_catalog(args) as catalog:
-            with demo_stack(workdir, args.realtime, args.seed) as master:
-                base = link_options(args)
-                options = LinkOptions(master=master, sysid=base.sysid,
-                                      signing_key=base.signing_key,
-                                      timeout_s=max(base.timeout_s, DEMO_START_TIMEOUT_S))
-                link = Link.connect(options)
-                try:
-                    sim = "realtime" if args.realtime else "lockstep"
-                    report = execute_run(link, catalog, experiment, args.controller,
-                                         profile=profile,
-                                         extra_parameters={"demo": True, "sim": sim,
-                                                           "sim_seed": args.seed})
-                finally:
-                    link.close()
-            tlog = Path(report["tlog"])
-            try:
-                plot = plot_traced_run(catalog.show(report["run_id"]), tlog.with_suffix(".png"))
-                catalog.attach(report["run_id"], "plot", plot)
-                report["plot"] = str(plot)
-            except (TelemetryError, GcsError, RunLogError, OSError, ValueError) as exc:
-                say(f"warning: no plot: {exc}")
-    except BaseException:
-        keep = True  # the process logs explain what went wrong
-        say(f"demo process logs kept in {workdir}")
-        raise
-    finally:
-        if not keep:
-            shutil.rmtree(workdir, ignore_errors=True)
-    report["demo_wall_s"] = round(time.monotonic() - began, 2)
-    print_report(args, report)
-    return _exit_status(report)

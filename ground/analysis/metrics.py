@@ -287,7 +287,8 @@ def _cell(value: Any, is_time: bool) -> str:
     return f"{value:.4g}" if isinstance(value, (int, float)) else str(value)
 
 
-def _table_rows(names: Sequence[str]) -> list[tuple[str, tuple[str, ...] | None]]:
+def _table_rows(names: Sequence[str],
+                lost: bool = False) -> list[tuple[str, tuple[str, ...] | None]]:
     """(label, path into a report) per row; ``None`` path = a section heading."""
     rows: list[tuple[str, tuple[str, ...] | None]] = [("stage 1", None)]
     rows += [("  t_r (s)", ("stage1", "t_r_s"))]
@@ -296,7 +297,7 @@ def _table_rows(names: Sequence[str]) -> list[tuple[str, tuple[str, ...] | None]
     rows += [(f"  t_r {name} (s)", ("stage2", "t_r_s", name)) for name in names]
     rows += [(f"  {label}", ("stage2", key)) for key, label in _STATS]
     rows += [("run", None)] + [(f"  {label}", (key,)) for key, label in _RUN]
-    return rows
+    return rows + ([("  lost", ("lost",))] if lost else [])
 
 
 def _lookup(report: Mapping | None, path: tuple[str, ...]) -> tuple[bool, Any]:
@@ -309,29 +310,35 @@ def _lookup(report: Mapping | None, path: tuple[str, ...]) -> tuple[bool, Any]:
     return True, node
 
 
-def format_table(reports: Sequence[Mapping], paper: Mapping | None = None) -> str:
+def format_table(reports: Sequence[Mapping], paper: Mapping | None = None, *,
+                 share_paper: bool = False) -> str:
     """Indicator reports side by side, one column each, stage 1, stage 2 and run rows.
 
     With ``paper`` (the mapping of ``paper.paper_results()``, keyed ``(experiment, controller)``)
-    the published value stands beside each report. ``n.c.`` = not converged (or a feature never
-    reached), ``—`` = not available. The band of every report is printed under the table.
+    the published value stands beside each report; with ``share_paper``, once after consecutive
+    reports of the same experiment and controller (telemetry and truth of one run). ``n.c.`` =
+    not converged (or a feature never reached), ``—`` = not available. A ``lost`` row appears
+    when a report says whether the robot was lost. The band of every report is printed under
+    the table.
     """
-    refs = [None if paper is None else paper.get((r.get("experiment"), r.get("controller")))
-            for r in reports]
+    keys = [(r.get("experiment"), r.get("controller")) for r in reports]
+    refs = [None if paper is None else paper.get(key) for key in keys]
+    beside = [paper is not None and not (share_paper and i + 1 < len(keys)
+                                         and keys[i + 1] == key) for i, key in enumerate(keys)]
     names: list[str] = []
     for src in [*reports, *(ref for ref in refs if ref)]:
         names += [n for n in src.get("stage2", {}).get("t_r_s", {}) if n not in names]
     head: list[list[str]] = [[], [], []]
-    for r in reports:
-        head[0] += [str(r.get("controller") or "?")] + ([""] if paper is not None else [])
-        head[1] += [f"exp {r.get('experiment', '?')}"] + ([""] if paper is not None else [])
-        head[2] += [str(r.get("source", ""))] + (["paper"] if paper is not None else [])
+    for r, ref_col in zip(reports, beside, strict=True):
+        head[0] += [str(r.get("controller") or "?")] + ([""] if ref_col else [])
+        head[1] += [f"exp {r.get('experiment', '?')}"] + ([""] if ref_col else [])
+        head[2] += [str(r.get("source", ""))] + (["paper"] if ref_col else [])
     body: list[tuple[str, list[str]]] = []
-    for label, path in _table_rows(names):
+    for label, path in _table_rows(names, lost=any("lost" in r for r in reports)):
         cells: list[str] = []
         if path is not None:
-            for r, ref in zip(reports, refs, strict=True):
-                for src in [r, ref] if paper is not None else [r]:
+            for r, ref, ref_col in zip(reports, refs, beside, strict=True):
+                for src in [r, ref] if ref_col else [r]:
                     found, value = _lookup(src, path)
                     cells.append(_cell(value, found and "t_r_s" in path))
         body.append((label, cells))

@@ -50,7 +50,7 @@ class Robot:
 def robot(serve: Callable[..., Any], tools: Any, tmp_path: Path) -> Iterator[Robot]:
     endpoints = tmp_path / "endpoints.json"
     serve("--lockstep", "--speedup", "10", "--course", "flat", "--endpoints", str(endpoints))
-    from ground.run_command import free_udp_port
+    from ground.demo_command import free_udp_port
 
     port = free_udp_port()
     err = tmp_path / "onboard.stderr"

@@ -1,0 +1,289 @@
+"""``spherepilot-gcs demo``: the simulator and the onboard service as PROCESSES on this machine
+(``python -m sim_bridge.cli serve --truth-log`` and ``python -m onboard run``; never imported),
+one ``run`` through them (``ground.run_command.execute_run``), the truth beside telemetry, and
+everything stopped in a ``finally``.
+
+After the run the simulator's truth log and the onboard log are read
+(``ground.analysis.truth``): the report gains ``truth`` (indicators from the true state),
+``estimation_error`` (estimate minus truth), ``lost`` and ``truth_alignment``; both logs are
+kept in the run's catalog folder (artifacts ``truth`` and ``onboard-log``). A lost robot makes
+the demo fail (exit 1) even when telemetry saw nothing wrong.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import select
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ground.cli_common import link_options
+from ground.errors import GcsError, InputError
+from ground.link import Link, LinkOptions
+from ground.paramfile import read_params
+from ground.run_command import (
+    CONTROLLER_NAMES,
+    CONTROLLERS,
+    StageError,
+    check_controller,
+    execute_run,
+    exit_status,
+    open_catalog,
+    print_report,
+    say,
+)
+from ground.runlog import RunCatalog, RunLogError
+
+DEMO_START_TIMEOUT_S = 30.0
+STOP_WAIT_S = 10.0
+CONVERT_TIMEOUT_S = 120.0
+TRUTH_LOG = "truth.splog"
+
+
+@dataclass(frozen=True, slots=True)
+class Stack:
+    """What :func:`demo_stack` yields: the GCS URL and where the processes write their logs."""
+
+    master: str
+    truth_log: Path
+    onboard_log_dir: Path
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
+    except OSError:
+        return True
+
+
+def _stop_process(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(STOP_WAIT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    if proc.stdout is not None:
+        proc.stdout.close()
+
+
+def _stop_pid(pid: int) -> None:
+    """A process the simulator started for us (its bus hub), if it outlived the simulator."""
+    if not _alive(pid):
+        return
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(pid, signal.SIGTERM)
+    deadline = time.monotonic() + STOP_WAIT_S
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if _alive(pid):
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _tail(path: Path, n: int = 600) -> str:
+    try:
+        return " | ".join(path.read_text(errors="replace")[-n:].splitlines())
+    except OSError:
+        return ""
+
+
+@contextlib.contextmanager
+def demo_stack(workdir: Path, realtime: bool, seed: int = 0) -> Iterator[Stack]:
+    """Start the simulator (writing its truth log) and the onboard service; yield the
+    :class:`Stack`; stop everything (so both logs are closed when this exits)."""
+    procs: list[subprocess.Popen[bytes]] = []
+    hub_pids: list[int] = []
+    endpoints = workdir / "endpoints.json"
+    truth_log = workdir / TRUTH_LOG
+    try:
+        serve_err = workdir / "serve.stderr"
+        with open(serve_err, "wb") as err:
+            serve = subprocess.Popen(
+                [sys.executable, "-m", "sim_bridge.cli", "serve",
+                 "--realtime" if realtime else "--lockstep", "--course", "paper",
+                 "--seed", str(seed), "--endpoints", str(endpoints),
+                 "--truth-log", str(truth_log)],
+                stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL)
+        procs.append(serve)
+        assert serve.stdout is not None
+        ready, _, _ = select.select([serve.stdout], [], [], DEMO_START_TIMEOUT_S)
+        line = serve.stdout.readline() if ready else b""
+        if not line:
+            raise StageError(f"the simulator did not start: {_tail(serve_err)}")
+        info = json.loads(line)
+        if isinstance(info, dict) and isinstance(info.get("hub_pid"), int):
+            hub_pids.append(int(info["hub_pid"]))
+        say(f"simulator running (pid {serve.pid})")
+        port = free_udp_port()
+        onboard_err = workdir / "onboard.stderr"
+        with open(onboard_err, "wb") as err:
+            onboard = subprocess.Popen(
+                [sys.executable, "-m", "onboard", "run", "--sim-endpoints", str(endpoints),
+                 "--mavlink", f"udpout:127.0.0.1:{port}", "--params", str(workdir / "p.parm"),
+                 "--log-dir", str(workdir / "logs")],
+                stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL)
+        procs.append(onboard)
+        say(f"onboard service running (pid {onboard.pid}), MAVLink on udp port {port}")
+        try:
+            yield Stack(f"udpin:127.0.0.1:{port}", truth_log, workdir / "logs")
+        except GcsError as exc:
+            if onboard.poll() is not None:
+                raise StageError(f"{exc.message} (the onboard service exited "
+                                 f"{onboard.returncode}: {_tail(onboard_err)})") from exc
+            raise
+    finally:
+        for proc in reversed(procs):
+            _stop_process(proc)
+        for pid in hub_pids:
+            _stop_pid(pid)
+        say("demo processes stopped")
+
+
+def gains_params(path: Path, controller: str | None, workdir: Path) -> dict[str, float]:
+    """The onboard parameters of a gains file: a ``.parm`` as is, a TOML gains file converted
+    by ``spherepilot-sim tune --convert`` (a process); InputError if it is unusable or is for
+    another controller than ``controller``."""
+    if not path.is_file():
+        raise InputError(f"gains file {path} not found")
+    parm = path
+    if path.suffix != ".parm":
+        parm = workdir / "gains.parm"
+        try:
+            done = subprocess.run([sys.executable, "-m", "sim_bridge.cli", "tune", "--convert",
+                                   str(path), "--out-parm", str(parm)], capture_output=True,
+                                  text=True, timeout=CONVERT_TIMEOUT_S, stdin=subprocess.DEVNULL)
+        except subprocess.TimeoutExpired:
+            raise StageError(f"converting {path} took over {CONVERT_TIMEOUT_S:g} s") from None
+        if done.returncode != 0:
+            why = (done.stderr.strip().splitlines() or ["no message"])[-1]
+            raise InputError(f"gains file {path}: {why}")
+    values = read_params(parm)
+    ctl = values.get("CTL_TYPE")
+    if ctl is not None and controller is not None and int(ctl) != CONTROLLERS[controller]:
+        raise InputError(f"gains file {path} is for {CONTROLLER_NAMES.get(int(ctl), ctl)}, "
+                         f"not {controller}")
+    return values
+
+
+def _keep_log(catalog: RunCatalog, run_id: str, src: Path, kind: str) -> Path | None:
+    """Move ``src`` into the run's catalog folder and attach it (None if it is missing)."""
+    if not src.is_file():
+        return None
+    dst = catalog.runs_dir / run_id / f"{kind}.splog"
+    try:
+        shutil.move(str(src), dst)
+        catalog.attach(run_id, kind, dst)
+    except (OSError, RunLogError) as exc:
+        say(f"warning: {kind} not kept in the catalog: {exc}")
+        return src
+    return dst
+
+
+def add_truth(report: dict[str, Any], truth_path: Path, onboard_path: Path | None,
+              clock: str) -> None:
+    """Add ``truth``, ``estimation_error``, ``lost`` and ``truth_alignment`` to an
+    experiment's report (InputError for an unusable truth log)."""
+    from ground.analysis.telemetry import TelemetryError, load_run
+    from ground.analysis.truth import TruthError, read_onboard_estimate, read_truth, truth_report
+
+    try:
+        truth = read_truth(truth_path)
+        estimate = None if onboard_path is None else read_onboard_estimate(onboard_path)
+        run = load_run(report["tlog"], int(report["experiment"]))
+        extra = truth_report(truth, run, estimate, clock=clock,
+                             controller=str(report.get("controller", "")))
+    except (TruthError, TelemetryError) as exc:
+        raise InputError(f"truth of run {report.get('run_id')}: {exc}") from None
+    report.update(extra)
+
+
+def _onboard_log(log_dir: Path) -> Path | None:
+    logs = sorted(log_dir.glob("*.splog"))
+    return logs[-1] if logs else None
+
+
+def demo_handler(args: argparse.Namespace) -> int:
+    """``spherepilot-gcs demo``."""
+    from ground.analysis.telemetry import TelemetryError
+    from ground.run_traces import plot_traced_run
+
+    check_controller(args)
+    profile = getattr(args, "profile", None)
+    experiment = None if profile is not None else args.exp
+    gains = getattr(args, "gains", None)
+    began = time.monotonic()
+    workdir = Path(tempfile.mkdtemp(prefix="spherepilot-demo-"))
+    keep = False
+    sim = "realtime" if args.realtime else "lockstep"
+    try:
+        values = None if gains is None else gains_params(Path(gains), args.controller, workdir)
+        with open_catalog(args) as catalog:
+            with demo_stack(workdir, args.realtime, args.seed) as stack:
+                base = link_options(args)
+                options = LinkOptions(master=stack.master, sysid=base.sysid,
+                                      signing_key=base.signing_key,
+                                      timeout_s=max(base.timeout_s, DEMO_START_TIMEOUT_S))
+                link = Link.connect(options)
+                try:
+                    report = execute_run(link, catalog, experiment, args.controller,
+                                         profile=profile, param_values=values,
+                                         extra_parameters={"demo": True, "sim": sim,
+                                                           "sim_seed": args.seed,
+                                                           "gains": gains})
+                finally:
+                    link.close()
+            run_id = report["run_id"]
+            truth = _keep_log(catalog, run_id, stack.truth_log, "truth")
+            onboard = _onboard_log(stack.onboard_log_dir)
+            onboard = None if onboard is None else _keep_log(catalog, run_id, onboard,
+                                                              "onboard-log")
+            if truth is None:
+                raise StageError(f"the simulator left no truth log ({stack.truth_log})")
+            if experiment is not None:
+                add_truth(report, truth, onboard, sim)
+                catalog.set_indicators(run_id, report)
+            tlog = Path(report["tlog"])
+            try:
+                plot = plot_traced_run(catalog.show(run_id), tlog.with_suffix(".png"))
+                catalog.attach(run_id, "plot", plot)
+                report["plot"] = str(plot)
+            except (TelemetryError, GcsError, RunLogError, OSError, ValueError) as exc:
+                say(f"warning: no plot: {exc}")
+    except BaseException:
+        keep = True  # the process logs explain what went wrong
+        say(f"demo process logs kept in {workdir}")
+        raise
+    finally:
+        if not keep:
+            shutil.rmtree(workdir, ignore_errors=True)
+    report["demo_wall_s"] = round(time.monotonic() - began, 2)
+    print_report(args, report)
+    if report.get("lost"):
+        say(f"run {report.get('run_id')} failed: the robot was LOST (truth: pendulum past 150 "
+            f"deg at t = {report.get('lost_at_s'):.2f} s)")
+        return 1
+    return exit_status(report)
