@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test soak bench lint venv clean mavproxy-check results
+.PHONY: demo test soak bench lint venv clean mavproxy-check results fullstack-mc
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,17 @@ bench: $(STAMP)
 # cores; uses docs/gains/<controller>.toml where present).
 results: $(STAMP)
 	$(BIN)/python -m sim_bridge.results
+
+# The full-stack Monte Carlo (issue 12): `demo` for experiments 1-3 x the four controllers x
+# SEEDS seeds with docs/gains, each a simulator + onboard + ground-station process set, lost
+# robots judged on the simulator's truth (~25 s a run: ~15 min for 36 runs; JOBS=2 on 2 free
+# cores). Writes fullstack-mc/report.json (+ the catalog of the runs); exit 1 if any was lost.
+SEEDS ?= 3
+BASE_SEED ?= 0
+JOBS ?= 1
+fullstack-mc: $(STAMP)
+	$(BIN)/spherepilot-gcs fullstack-mc --seeds $(SEEDS) --base-seed $(BASE_SEED) \
+		--jobs $(JOBS) --gains-dir docs/gains --out fullstack-mc
 
 # MAVProxy (and its opencv/vtk dependencies) in .venv, then the MAVProxy flight test.
 mavproxy-check: $(STAMP)

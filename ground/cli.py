@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from importlib.metadata import PackageNotFoundError, version
 from typing import NoReturn
 
-from ground import cli_logs, cli_params, commands, demo_command, keygen, run_command
+from ground import cli_logs, cli_params, commands, demo_command, fullstack_mc, keygen, run_command
 from ground.cli_common import PROG, add_json, add_link_options, emit, vehicle_link
 from ground.errors import EXIT_USAGE, GcsError, InputError
 from ground.profile import Profile, ProfileError, load_profile
@@ -276,7 +276,8 @@ def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = _Parser(prog=PROG, description="SpherePilot ground station over MAVLink 2: "
-                     "status, arm, mode, speed, stop, params, run, logs, demo, keygen")
+                     "status, arm, mode, speed, stop, params, run, logs, demo, fullstack-mc, "
+                     "keygen")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     add_link_options(parser, top=True)
     add_json(parser, top=True)
@@ -292,6 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub)
     _add_logs(sub)
     _add_demo(sub)
+    fullstack_mc.add_fullstack_mc(sub, _subcommand)
     keygen.add_keygen(sub, add_json)
     return parser
 

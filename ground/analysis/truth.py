@@ -83,8 +83,9 @@ def _read_states(path: str | Path, names: tuple[str, ...], what: str, source: st
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
         raise TruthError(f"{what} {path}: t_s is not strictly increasing (damaged log?)")
     rate = log.meta.get("rate_hz")
-    return States(t, *(log.columns[n] for n in names[1:]), source=source, path=str(path),
-                  damage=log.damage, rate_hz=float(rate) if isinstance(rate, int | float)
+    x, xd, phi, tau = (log.columns[n] for n in names[1:])
+    return States(t, x, xd, phi, tau, source=source, path=str(path), damage=log.damage,
+                  rate_hz=float(rate) if isinstance(rate, int | float)
                   else float(1.0 / np.median(np.diff(t))))
 
 
