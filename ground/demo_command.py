@@ -241,6 +241,10 @@ def demo_handler(args: argparse.Namespace) -> int:
     sim = "realtime" if args.realtime else "lockstep"
     try:
         values = None if gains is None else gains_params(Path(gains), args.controller, workdir)
+    except GcsError:
+        shutil.rmtree(workdir, ignore_errors=True)
+        raise
+    try:
         with open_catalog(args) as catalog:
             with demo_stack(workdir, args.realtime, args.seed) as stack:
                 base = link_options(args)

@@ -130,6 +130,25 @@ def test_demo_runs_the_stack_logs_the_run_and_stops_everything(demo: Demo) -> No
     assert csv.read_text().startswith("t_s,x_m,x_ref_m")
 
 
+def test_demo_reports_the_truth_beside_telemetry_and_keeps_its_logs(demo: Demo) -> None:
+    """``truth`` (same schema, source truth), ``estimation_error`` and ``lost`` in the report;
+    the truth and onboard logs attached to the run (tests/integration/test_demo_truth.py holds
+    the estimation-error bounds)."""
+    report, tmp = demo.report, demo.tmp
+    truth = report["truth"]
+    assert truth["source"] == "truth" and truth["experiment"] == 1
+    assert {"stage1", "stage2", "converged", "tau_max_nm", "band", "sim_s"} <= set(truth)
+    assert set(truth["stage1"]) == set(report["stage1"])
+    assert isinstance(report["lost"], bool) and report["lost"] == truth["lost"]
+    err = report["estimation_error"]
+    assert {"x_rms_m", "x_max_m", "xd_rms_m_s", "xd_max_m_s", "phi_rms_rad",
+            "phi_max_rad"} <= set(err)
+    shown = json.loads(_gcs(tmp, "logs", "show", report["run_id"], "--json").stdout)
+    assert Path(shown["paths"]["truth"][0]).is_file()
+    assert Path(shown["paths"]["onboard-log"][0]).is_file()
+    assert shown["indicators"]["truth"]["stage1"] == truth["stage1"]
+
+
 def test_demo_converges_and_agrees_with_the_desk_experiment(demo: Demo) -> None:
     """Same controller, course and sensor seed: the full stack against ``experiment --sensors
     noisy`` (the tolerances above)."""

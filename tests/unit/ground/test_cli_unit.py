@@ -99,3 +99,23 @@ def test_given_a_file_then_save_diff_load_round_trip(capsys: pytest.CaptureFixtu
     assert [c["name"] for c in report["changed"]] == ["SPD_MAX"]
     assert [r["name"] for r in report["refused"]] == ["FAI_K2"] and report["unknown"] == ["NOPE"]
     assert vehicle.params["SPD_MAX"] == 6.0
+
+
+@pytest.mark.parametrize("argv", [
+    ["demo", "--gains", "/nonexistent/pid.toml"],
+    ["fullstack-mc", "--seeds", "0"],
+    ["fullstack-mc", "--jobs", "0"],
+])
+def test_given_bad_demo_input_then_exit_2_with_one_line(capsys: pytest.CaptureFixture[str],
+                                                        argv: list[str]) -> None:
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1, err
+
+
+def test_given_a_gains_file_for_another_controller_then_exit_2(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    parm = tmp_path / "pid.parm"
+    parm.write_text("CTL_TYPE 3\nPID_KX 1.1\n")
+    code, out, err = run(capsys, "demo", "--controller", "hsmc", "--gains", str(parm))
+    assert code == 2 and out == "" and "is for pid, not hsmc" in err
