@@ -79,20 +79,26 @@ def show_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _first(run: Run, kind: str) -> Path | None:
+    paths = run.paths.get(kind) or ()
+    return paths[0] if paths else None
+
+
 def report_run(args: argparse.Namespace) -> int:
-    from ground.analysis.metrics import format_table
-    from ground.analysis.paper import paper_results
+    from ground.demo_command import add_truth
+    from ground.run_command import format_report
 
     with open_catalog(args) as catalog:
         run = _show(catalog, args.run)
     report = _report(run)
-    if report.get("segments") is not None:
-        from ground.analysis.profile_metrics import format_profile_report
-
-        human = format_profile_report(report)
-    else:
-        human = format_table([report], paper_results())
-    emit(args, finite(report), human + f"\nrun {run.id}")
+    truth_log = args.truth_log or _first(run, "truth")
+    if truth_log is not None and (args.truth_log or "truth" not in report):
+        if report.get("segments") is not None or run.experiment not in (1, 2, 3):
+            raise InputError(f"run {run.id}: the truth is compared for experiments 1-3 only")
+        onboard = args.onboard_log or _first(run, "onboard-log")
+        clock = str((run.parameters or {}).get("sim", "lockstep"))
+        add_truth(report, Path(truth_log), None if onboard is None else Path(onboard), clock)
+    emit(args, finite(report), format_report(report) + f"\nrun {run.id}")
     return 0
 
 
@@ -152,8 +158,14 @@ def add_logs_actions(actions: Any, subcommand: Any) -> None:
     p = make("show", "one run: times, outcome, parameters, files (the tlog)")
     p.add_argument("run", metavar="RUN", help="run id or a unique prefix of it")
     p.set_defaults(handler=show_run)
-    p = make("report", "a run's indicators beside the paper's values")
+    p = make("report", "a run's indicators beside the paper's values (and the truth's)")
     p.add_argument("run", metavar="RUN")
+    p.add_argument("--truth-log", metavar="FILE", default=None,
+                   help="the simulator's truth log of the run (spherepilot-sim serve "
+                        "--truth-log); default: the one kept with a demo run")
+    p.add_argument("--onboard-log", metavar="FILE", default=None,
+                   help="the vehicle's onboard log of the run (.splog) for the estimation "
+                        "error at every tick (default: the demo's; else telemetry's)")
     p.set_defaults(handler=report_run)
     p = make("export", "a run's trace (t, x, x_ref, errors, torque) as CSV (experiment or "
                        "profile run)")

@@ -207,15 +207,20 @@ def add_truth(report: dict[str, Any], truth_path: Path, onboard_path: Path | Non
               clock: str) -> None:
     """Add ``truth``, ``estimation_error``, ``lost`` and ``truth_alignment`` to an
     experiment's report (InputError for an unusable truth log)."""
-    from ground.analysis.telemetry import TelemetryError, load_run
+    from ground.analysis.telemetry import TelemetryError, build_run
+    from ground.analysis.telemetry_log import read_telemetry
     from ground.analysis.truth import TruthError, read_onboard_estimate, read_truth, truth_report
 
     try:
         truth = read_truth(truth_path)
         estimate = None if onboard_path is None else read_onboard_estimate(onboard_path)
-        run = load_run(report["tlog"], int(report["experiment"]))
+        log = read_telemetry(report["tlog"])
+        run = build_run(log, int(report["experiment"]))
+        tau = log.named.get("tau_nm")
         extra = truth_report(truth, run, estimate, clock=clock,
-                             controller=str(report.get("controller", "")))
+                             controller=str(report.get("controller", "")),
+                             torque_samples=None if tau is None else tau.in_epoch(
+                                 run.start.epoch))
     except (TruthError, TelemetryError) as exc:
         raise InputError(f"truth of run {report.get('run_id')}: {exc}") from None
     report.update(extra)

@@ -308,7 +308,9 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
     return report
 
 
-def print_report(args: argparse.Namespace, report: dict[str, Any]) -> None:
+def format_report(report: dict[str, Any]) -> str:
+    """The human report: a profile's segments, or the indicator table beside the paper's
+    (with a ``truth`` column and the estimation error when the report has them)."""
     from ground.analysis.metrics import format_table
     from ground.analysis.paper import paper_results
     from ground.analysis.profile_metrics import format_profile_report
@@ -325,7 +327,11 @@ def print_report(args: argparse.Namespace, report: dict[str, Any]) -> None:
         from ground.analysis.truth import format_truth_notes
 
         table += "\n" + format_truth_notes(report)
-    human = table + f"\nrun {report.get('run_id')}  tlog {report.get('tlog')}"
+    return table
+
+
+def print_report(args: argparse.Namespace, report: dict[str, Any]) -> None:
+    human = format_report(report) + f"\nrun {report.get('run_id')}  tlog {report.get('tlog')}"
     if report.get("plot"):
         human += f"\nplot {report['plot']}"
     emit(args, finite(report), human)

@@ -44,6 +44,9 @@ ESTIMATE_COLUMNS = ("t_s", "x_m", "xd_m_s", "phi_rad", "torque_nm")
 LAG_SEARCH_S = 0.05
 """Lockstep: the torque lag is looked for within this (it is one period by construction)."""
 REALTIME_SEARCH_S = 120.0
+SAME_RUN_TORQUE_NM = 0.1
+"""Median |command - applied torque| above this: the truth log is another run's (the same
+run's agree to float32 rounding; another run's differed by 0.46 N m)."""
 _COARSE_S = 0.01
 
 
@@ -154,6 +157,26 @@ def clock_offset_s(est: States, truth: States, clock: str) -> dict[str, Any]:
             "torque_lag_s": lag, "period_s": period}
 
 
+def check_same_run(truth: States, t_s: np.ndarray, tau_nm: np.ndarray, offset_s: float,
+                   tolerance_nm: float = SAME_RUN_TORQUE_NM) -> float | None:
+    """The median |command - applied torque one period later| (N m) over the vehicle's
+    torque samples (telemetry's ``tau_nm``); TruthError when it exceeds ``tolerance_nm``: the
+    truth log is not this run's. None without commanded samples."""
+    period = 1.0 / (truth.rate_hz or 500.0)
+    at = t_s + offset_s + period
+    use = np.isfinite(tau_nm) & (np.abs(tau_nm) > 1e-6) & (at >= truth.t_s[0]) & (
+        at <= truth.t_s[-1])
+    if np.count_nonzero(use) < 10:
+        return None
+    miss = float(np.median(np.abs(tau_nm[use] - np.interp(at[use], truth.t_s,
+                                                            truth.torque_nm))))
+    if miss > tolerance_nm:
+        raise TruthError(f"the truth log {truth.path} does not match this run (its torque "
+                         f"differs from the vehicle's commands by {miss:.2f} N m, median): "
+                         "give the truth log of this run")
+    return miss
+
+
 def lost_at(truth: States, from_s: float) -> float | None:
     """Simulated time of the first truth sample at or after ``from_s`` whose pendulum is past
     :data:`LOST_PHI_RAD` (or not finite); None if the robot was kept."""
@@ -231,12 +254,17 @@ def truth_indicators(truth: States, run: TelemetryRun, offset_s: float = 0.0, *,
 
 def truth_report(truth: States, run: TelemetryRun, estimate: States | None, *, clock: str,
                  controller: str = "", features: Mapping[str, float] = PAPER_FEATURES,
-                 band: Band = DEFAULT_BAND) -> dict[str, Any]:
+                 band: Band = DEFAULT_BAND,
+                 torque_samples: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
     """What the demo adds to the telemetry report: ``truth`` (indicators), ``estimation_error``
-    over the analysed run (up to a loss), ``lost``, ``lost_at_s`` and ``truth_alignment``."""
+    over the analysed run (up to a loss), ``lost``, ``lost_at_s`` and ``truth_alignment``.
+    ``torque_samples`` (vehicle time, command: telemetry's ``tau_nm``) check that the truth
+    log is this run's (:func:`check_same_run`)."""
     est = estimate if estimate is not None else telemetry_estimate(run)
     alignment = clock_offset_s(est, truth, clock)
     offset = float(alignment["offset_s"])
+    if torque_samples is not None:
+        alignment["torque_mismatch_nm"] = check_same_run(truth, *torque_samples, offset)
     report = truth_indicators(truth, run, offset, controller=controller, features=features,
                               band=band)
     start = run.start.boot_s

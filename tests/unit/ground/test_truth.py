@@ -197,3 +197,14 @@ def test_a_truncated_truth_log_is_used_as_far_as_it_goes(tmp_path: Path) -> None
     out = truth_report(truth, telemetry_run(), None, clock="lockstep")["truth"]
     assert out["truth_log"]["damage"] is not None and out["truth_log"]["covers_run"] is False
     assert out["converged"] is False and out["sim_s"] < EXP.duration_s
+
+
+def test_a_truth_log_of_another_run_is_told_by_its_torque() -> None:
+    truth = states(truth_rows(), "truth")
+    t = np.arange(T0_S, T0_S + 20.0, 0.1)  # telemetry's tau_nm at 10 Hz
+    out = truth_report(truth, telemetry_run(), None, clock="lockstep",
+                       torque_samples=(t, command_nm(t)))
+    assert out["truth_alignment"]["torque_mismatch_nm"] < 1e-9
+    with pytest.raises(TruthError, match="does not match this run"):
+        truth_report(truth, telemetry_run(), None, clock="lockstep",
+                     torque_samples=(t, command_nm(t + 0.37)))
