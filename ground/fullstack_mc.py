@@ -75,6 +75,7 @@ def _row(exp: int, controller: str, seed: int, gains: str | None, rc: int,
         "exit_status": rc, "ran": report is not None and truth is not None,
         "lost": None if truth is None else bool(truth.get("lost")),
         "lost_at_s": None if truth is None else truth.get("lost_at_s"),
+        "lost_phase": None if truth is None else truth.get("lost_phase"),
         "converged": _pick(report, ("converged",)),
         "converged_truth": _pick(truth, ("converged",)),
         "ended_early": (report or {}).get("ended_early"),
@@ -135,6 +136,7 @@ def summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     def counts(group: Sequence[dict[str, Any]]) -> dict[str, int]:
         ok = [r for r in group if r["ran"]]
         return {"runs": len(group), "ran": len(ok), "lost": sum(bool(r["lost"]) for r in ok),
+                "lost_in_experiment": sum(r["lost_phase"] == "experiment" for r in ok),
                 "converged": sum(r["converged"] is True for r in ok),
                 "converged_truth": sum(r["converged_truth"] is True for r in ok)}
 
@@ -145,8 +147,8 @@ def summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "by_experiment": {str(e): counts([r for r in rows if r["experiment"] == e])
                           for e in dict.fromkeys(r["experiment"] for r in rows)},
         "worst_estimation_error": {k: _max(ran, k) for k in _ERR_KEYS},
-        "lost_runs": [f"exp {r['experiment']} {r['controller']} seed {r['seed']}"
-                      for r in ran if r["lost"]],
+        "lost_runs": [f"exp {r['experiment']} {r['controller']} seed {r['seed']} at t = "
+                      f"{r['lost_at_s']:.2f} s ({r['lost_phase']})" for r in ran if r["lost"]],
         "failed_runs": [f"exp {r['experiment']} {r['controller']} seed {r['seed']}: "
                         f"{r.get('error', '')}" for r in rows if not r["ran"]],
     }
@@ -176,7 +178,8 @@ def format_mc(doc: dict[str, Any]) -> str:
             f"{r['wall_s']:>5.0f}")
     s = doc["summary"]
     lines += ["* = from the simulator's truth; errors are max |estimate - truth| (m, m/s, deg)",
-              f"{s['ran']}/{s['runs']} runs ran; lost {s['lost']}; converged {s['converged']} "
+              f"{s['ran']}/{s['runs']} runs ran; lost {s['lost']} ({s['lost_in_experiment']} "
+              f"during the experiment); converged {s['converged']} "
               f"(telemetry), {s['converged_truth']} (truth); wall {doc['wall_s']:.0f} s"]
     lines += [f"lost: {name}" for name in s["lost_runs"]]
     lines += [f"no report: {name}" for name in s["failed_runs"]]

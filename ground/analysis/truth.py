@@ -20,7 +20,8 @@ experiment's end, or where the vehicle left AUTO). Its references are the experi
 (telemetry); its torque is the truth's applied motor torque (every step, so ``tau_tv`` is not
 the lower bound telemetry gives). A pendulum past :data:`LOST_PHI_RAD` (the desk's 150 deg)
 anywhere after the start is a LOST robot: the truth's run stops there and is not converged,
-whatever telemetry says.
+whatever telemetry says; ``lost_phase`` says whether it happened during the experiment or
+after it (HOLD and disarm: the robot is still ours to keep).
 """
 
 from __future__ import annotations
@@ -239,6 +240,8 @@ def truth_indicators(truth: States, run: TelemetryRun, offset_s: float = 0.0, *,
     details = {
         "lost": lost_s is not None,
         "lost_at_s": None if lost_s is None else lost_s - t0,
+        "lost_phase": None if lost_s is None else ("experiment" if lost_s <= t_end
+                                                   else "stopping"),
         "feature_reached_s": feature_times_s(trace, features),
         "truth_log": {"path": truth.path, "samples": int(t.size), "rate_hz": truth.rate_hz,
                       "start_sim_s": t0, "start_x_m": x0,
@@ -290,9 +293,8 @@ def format_truth_notes(report: Mapping[str, Any]) -> str:
              f"{_num(err.get('phi_max_rad'), 180 / math.pi)} deg"]
     if report.get("lost"):
         at = report.get("lost_at_s")
-        duration = report.get("sim_s")
-        when = (" after the experiment, while stopping" if isinstance(at, float)
-                and isinstance(duration, float) and at > duration else "")
+        phase = (report.get("truth") or {}).get("lost_phase")
+        when = " after the experiment, while stopping" if phase == "stopping" else ""
         seen = "telemetry did NOT see it" if report.get("converged") else "telemetry: not converged"
         lines.append(f"LOST: the truth's pendulum passed {math.degrees(LOST_PHI_RAD):.0f} deg "
                      f"at t = {_num(at)} s{when} ({seen})")

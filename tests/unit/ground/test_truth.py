@@ -142,6 +142,7 @@ def test_a_lost_robot_is_reported_lost_although_telemetry_converged(tmp_path: Pa
     want = 17.0 + (LOST_PHI_RAD - 0.1) / 6.0
     assert out["lost"] is True and rep["lost"] is True
     assert rep["lost_at_s"] == pytest.approx(want, abs=2 * PERIOD_S)
+    assert rep["lost_phase"] == "experiment"
     assert rep["converged"] is False and rep["sim_s"] == pytest.approx(want, abs=2 * PERIOD_S)
     # and the estimation error (telemetry here) stops at the loss, where it is large
     err = out["estimation_error"]
