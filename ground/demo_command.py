@@ -226,6 +226,19 @@ def add_truth(report: dict[str, Any], truth_path: Path, onboard_path: Path | Non
     report.update(extra)
 
 
+def add_profile_truth(report: dict[str, Any], truth_path: Path, onboard_path: Path,
+                      clock: str) -> None:
+    """A profile run's ``lost``, ``estimation_error`` and ``truth_alignment`` (its indicators
+    are per segment, against the vehicle's own reference: no ``truth`` column)."""
+    from ground.analysis.truth import TruthError, read_onboard_estimate, read_truth, truth_check
+
+    try:
+        report.update(truth_check(read_truth(truth_path), read_onboard_estimate(onboard_path),
+                                  clock=clock))
+    except TruthError as exc:
+        raise InputError(f"truth of run {report.get('run_id')}: {exc}") from None
+
+
 def _onboard_log(log_dir: Path) -> Path | None:
     logs = sorted(log_dir.glob("*.splog"))
     return logs[-1] if logs else None
@@ -274,7 +287,9 @@ def demo_handler(args: argparse.Namespace) -> int:
                 raise StageError(f"the simulator left no truth log ({stack.truth_log})")
             if experiment is not None:
                 add_truth(report, truth, onboard, sim)
-                catalog.set_indicators(run_id, report)
+            elif onboard is not None:
+                add_profile_truth(report, truth, onboard, sim)
+            catalog.set_indicators(run_id, report)
             tlog = Path(report["tlog"])
             try:
                 plot = plot_traced_run(catalog.show(run_id), tlog.with_suffix(".png"))

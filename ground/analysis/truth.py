@@ -295,7 +295,25 @@ def format_truth_notes(report: Mapping[str, Any]) -> str:
         at = report.get("lost_at_s")
         phase = (report.get("truth") or {}).get("lost_phase")
         when = " after the experiment, while stopping" if phase == "stopping" else ""
-        seen = "telemetry did NOT see it" if report.get("converged") else "telemetry: not converged"
+        seen = " (telemetry converged: it did NOT see it)" if report.get("converged") else ""
         lines.append(f"LOST: the truth's pendulum passed {math.degrees(LOST_PHI_RAD):.0f} deg "
-                     f"at t = {_num(at)} s{when} ({seen})")
+                     f"at t = {_num(at)} s{when}{seen}")
     return "\n".join(lines)
+
+
+def truth_check(truth: States, estimate: States, *, clock: str) -> dict[str, Any]:
+    """For a run without the experiment's indicators (a speed profile): ``lost`` (from the
+    first commanded torque on, in vehicle time), ``estimation_error`` over the commanded span
+    and ``truth_alignment``."""
+    alignment = clock_offset_s(estimate, truth, clock)
+    offset = float(alignment["offset_s"])
+    busy = np.flatnonzero(np.isfinite(estimate.torque_nm) & (np.abs(estimate.torque_nm) > 1e-6))
+    if busy.size == 0:
+        raise TruthError("the onboard log has no commanded torque: was the robot armed?")
+    start, end = float(estimate.t_s[busy[0]]), float(estimate.t_s[busy[-1]])
+    lost_s = lost_at(truth, start + offset)
+    lost = None if lost_s is None else lost_s - offset
+    error = estimation_error(estimate, truth, start, end if lost is None else min(end, lost),
+                             offset)
+    return {"estimation_error": error, "lost": lost is not None,
+            "lost_at_s": None if lost is None else lost - start, "truth_alignment": alignment}

@@ -209,3 +209,12 @@ def test_a_truth_log_of_another_run_is_told_by_its_torque() -> None:
     with pytest.raises(TruthError, match="does not match this run"):
         truth_report(truth, telemetry_run(), None, clock="lockstep",
                      torque_samples=(t, command_nm(t + 0.37)))
+
+
+def test_a_profile_run_gets_lost_and_the_estimation_error_without_indicators() -> None:
+    from ground.analysis.truth import truth_check
+
+    out = truth_check(states(truth_rows(), "truth"), states(estimate_rows(), "onboard-log"),
+                      clock="lockstep")
+    assert out["lost"] is False and out["estimation_error"]["phi_max_rad"] < 1e-9
+    assert out["estimation_error"]["window_s"][0] == pytest.approx(1.0)  # first torque
