@@ -38,8 +38,9 @@ results: $(STAMP)
 
 # The full-stack Monte Carlo (issue 12): `demo` for experiments 1-3 x the four controllers x
 # SEEDS seeds with docs/gains, each a simulator + onboard + ground-station process set, lost
-# robots judged on the simulator's truth (~25 s a run: ~15 min for 36 runs; JOBS=2 on 2 free
-# cores). Writes fullstack-mc/report.json (+ the catalog of the runs); exit 1 if any was lost.
+# robots judged on the simulator's truth (20-40 s a run: 17 min for 36 runs measured on 2 busy
+# cores; JOBS=2 on 2 free cores). Writes fullstack-mc/report.json (+ the catalog of the runs);
+# exit 1 if any robot was lost.
 SEEDS ?= 3
 BASE_SEED ?= 0
 JOBS ?= 1
