@@ -7,7 +7,8 @@ Triggers (any, while armed; parameters ``EKF_FS_*``):
   (``EstimatorHealth.lockout``);
 - a sustained inconsistency: ``EstimatorHealth.inconsistent`` for ``EKF_FS_INC_S``;
 - the raw IMU pitch against the estimated ``phi`` beyond ``EKF_FS_PHI`` for ``EKF_FS_WIN``
-  (the IMU pitch is a direct measurement of ``phi``: a filter that ignores it is lost);
+  (the IMU pitch is a direct measurement of ``phi``: a filter that ignores it is lost), judged
+  on samples at most ``COMPARE_MAX_AGE_S`` old;
 - the estimate diverged (non-finite or too uncertain).
 
 Reaction. ArduPilot's EKF failsafe lands a copter; a pendulum robot cannot cut its motor at
@@ -37,6 +38,9 @@ from onboard.params import Param, ParamStore
 STOPPED_M_S = 0.2
 STOPPED_HOLD_S = 1.0
 RAW_IMU_MAX_AGE_S = 0.25
+COMPARE_MAX_AGE_S = 0.02
+"""Only an IMU sample taken this recently is compared with the estimate now (a late reader's
+old pitch during a 2 rad/s swing is tens of degrees off a good estimate)."""
 
 EKF_FAILSAFE_PARAMS = (
     Param("EKF_FS_ENABLE", 1.0, 0.0, 1.0, "", "Estimator failsafe: 0 off, 1 brake to a stop on "
@@ -133,7 +137,7 @@ class EstimatorFailsafe:
                 return f"inconsistent for {t_s - since:.1f} s"
         else:
             self._inconsistent_since = None
-        fresh = t_s - raw.imu_t_s <= RAW_IMU_MAX_AGE_S
+        fresh = t_s - raw.imu_t_s <= COMPARE_MAX_AGE_S
         gap = abs(raw.phi_rad - estimate.phi_rad)
         if fresh and not gap <= c.phi_disagree_rad:  # NaN estimate: disagrees
             since = self._disagree_since = self._disagree_since or t_s

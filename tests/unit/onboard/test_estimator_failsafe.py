@@ -89,6 +89,13 @@ def test_engaged_it_brakes_within_the_torque_limit_and_reports_a_stop() -> None:
     assert not fs.engaged
 
 
+def test_a_late_imu_sample_is_not_compared_with_the_estimate() -> None:
+    fs = EstimatorFailsafe(EkfFailsafeConfig(phi_window_s=0.1))
+    for k in range(200):  # 30 deg off, but 50 ms old: a starved reader, not a lost filter
+        t = k * 0.002
+        assert fs.check(t, estimate(0.1), raw(t - 0.05, 0.1 + math.radians(30))) is None
+
+
 def test_without_a_recent_imu_sample_the_raw_sensors_are_not_usable() -> None:
     fs = EstimatorFailsafe(EkfFailsafeConfig())
     assert fs.raw_usable(1.0, raw(1.0 - RAW_IMU_MAX_AGE_S + 0.01))
