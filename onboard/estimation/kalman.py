@@ -214,11 +214,12 @@ class PlanarEstimator:
             self._last["encoder"] = t_m
             return Fusion.RESET
         timer = self._timers["encoder"]
-        timer.seen(t_m)
         if rate is None or self._process.disturbed:  # the rate assumes rolling
             res = self._fuse(mon, self._models["encoder_angle"], t_m, angle)
         else:
             res = self._fuse(mon, self._models["encoder"], t_m, angle, rate)
+        if res is not Fusion.IGNORED:  # gated (a sample too old for the history is late)
+            timer.seen(t_m)
         if res is Fusion.REJECTED and timer.rejected(t_m):
             res = self._reset_from_encoder(t_m, angle)
         if res is Fusion.ACCEPTED or res is Fusion.RESET:
@@ -248,7 +249,6 @@ class PlanarEstimator:
             self._pending_imu = (t_m, pitch, rate)
             return self._try_initialise()
         timer = self._timers["imu"]
-        timer.seen(t_m)
         # an impact changes phid faster than any process noise predicts: the direct
         # measurement of phi and phid is trusted through it (a wider gate while disturbed)
         scale = self.params.disturbed_imu_gate_scale if self._process.disturbed else 1.0
@@ -256,6 +256,8 @@ class PlanarEstimator:
             res = self._fuse(mon, self._models["imu_pitch"], t_m, pitch, gate_scale=scale)
         else:
             res = self._fuse(mon, self._models["imu"], t_m, pitch, rate, gate_scale=scale)
+        if res is not Fusion.IGNORED:  # gated (a sample too old for the history is late)
+            timer.seen(t_m)
         if res is Fusion.REJECTED and timer.rejected(t_m):
             res = self._reset_from_imu(t_m, pitch, rate)
         if res is Fusion.ACCEPTED or res is Fusion.RESET:
@@ -285,7 +287,6 @@ class PlanarEstimator:
             self._pending_rtk = (t_m, x, speed, sigma)
             return self._try_initialise()
         good = sigma <= p.rtk_good_sigma_m
-        self._timers["rtk"].seen(t_m)
         sup = self._rtk
         if sup.reacquired(t_m, good):
             res = self._reset_position(t_m, x, sigma)
@@ -296,6 +297,8 @@ class PlanarEstimator:
             if res is Fusion.REJECTED and sup.jumped(t_m, good):
                 res = self._reset_position(t_m, x, sigma)
                 sup.jump_resets += res is Fusion.RESET
+        if res is not Fusion.IGNORED:
+            self._timers["rtk"].seen(t_m)
         if res is Fusion.ACCEPTED or res is Fusion.RESET:
             sup.fused()
             self._last["rtk"] = t_m

@@ -23,7 +23,8 @@ class RejectionTimer:
         """Measurement time of the last sample gated (accepted or not)."""
 
     def seen(self, t_m: float) -> None:
-        """A sample taken at ``t_m`` reached the gate."""
+        """A sample taken at ``t_m`` reached the gate (a late one, older than the state
+        history, did not: lateness is the reader's fault, ``*_ok`` reports it)."""
         if self.last_seen_s is None or t_m > self.last_seen_s:
             self.last_seen_s = t_m
 
