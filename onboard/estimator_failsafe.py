@@ -117,7 +117,8 @@ class EstimatorFailsafe:
         self._brake = None
 
     def check(self, t_s: float, estimate: Estimate, raw: RawSensors) -> str | None:
-        """Account one armed tick; the reason if the failsafe engages now, else None."""
+        """Account one armed tick; the reason if the failsafe engages now (at most 24
+        characters: it goes into a STATUSTEXT), else None."""
         if self.engaged or not self.config.enabled:
             return None
         reason = self._distrust(t_s, estimate, raw)
@@ -128,13 +129,13 @@ class EstimatorFailsafe:
     def _distrust(self, t_s: float, estimate: Estimate, raw: RawSensors) -> str | None:
         c, h = self.config, estimate.health
         if h.diverged:
-            return "estimate diverged"
+            return "diverged"
         if h.lockout:
-            return f"{h.lockout} not accepted (lockout)"
+            return f"{h.lockout} lockout"
         if h.inconsistent:
             since = self._inconsistent_since = self._inconsistent_since or t_s
             if t_s - since >= c.inconsistent_s:
-                return f"inconsistent for {t_s - since:.1f} s"
+                return f"inconsistent {t_s - since:.1f} s"
         else:
             self._inconsistent_since = None
         fresh = t_s - raw.imu_t_s <= COMPARE_MAX_AGE_S
@@ -142,7 +143,7 @@ class EstimatorFailsafe:
         if fresh and not gap <= c.phi_disagree_rad:  # NaN estimate: disagrees
             since = self._disagree_since = self._disagree_since or t_s
             if t_s - since >= c.phi_window_s:
-                return f"IMU pitch {math.degrees(gap):.0f} deg off the estimate"
+                return f"IMU {math.degrees(gap):.0f} deg off"
         else:
             self._disagree_since = None
         return None

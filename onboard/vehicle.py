@@ -289,7 +289,7 @@ class Vehicle:
         reason = self.ekf_failsafe.check(t_s, estimate, raw)
         if reason is None:
             return
-        self._statustext(2, f"EKF failsafe: {reason}: braking to a stop on raw sensors")
+        self._statustext(2, f"EKF failsafe: {reason}: braking")
         log.warning("estimator failsafe at %.3f s: %s", t_s, reason)
         self._switch(self.hold, t_s)
 
@@ -297,7 +297,7 @@ class Vehicle:
         """The estimator failsafe's torque; disarm once stopped, or at once without raw data."""
         fs = self.ekf_failsafe
         if not fs.raw_usable(t_s, raw):
-            self._statustext(2, "EKF failsafe: no raw IMU or encoder data: disarming")
+            self._statustext(2, "EKF failsafe: no raw IMU: disarming")
             self._disarm()
             return 0.0, {}
         torque, diagnostics = fs.step(t_s, self.dt_s, raw)

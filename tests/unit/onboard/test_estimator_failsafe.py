@@ -46,11 +46,11 @@ def test_the_imu_against_the_estimate_engages_after_the_window() -> None:
             engaged_at = t
             break
     assert engaged_at == pytest.approx(0.1, abs=0.003)
-    assert fs.engaged and fs.reason is not None and "IMU pitch 20 deg" in fs.reason
+    assert fs.engaged and fs.reason == "IMU 20 deg off"
 
 
 @pytest.mark.parametrize(("health", "needle"), [
-    ({"lockout": "imu"}, "imu not accepted"),
+    ({"lockout": "imu,rtk"}, "imu,rtk lockout"),
     ({"diverged": True}, "diverged"),
 ])  # fmt: skip
 def test_a_lockout_or_divergence_engages_at_once(health: dict, needle: str) -> None:
