@@ -15,8 +15,8 @@ Reaction. ArduPilot's EKF failsafe lands a copter; a pendulum robot cannot cut i
 speed (zero torque lets the pendulum swing free, and the shell rolls on). So a fresh PID cascade
 (:mod:`onboard.control.pid`, default gains) runs on the raw sensors: ``phi = s_i pitch``,
 ``phid = s_i rate`` from the IMU, the shell speed ``xd = R (s_e z' - phid)`` from the drive
-encoder's rate ``z' = s_e (theta' + phid)``, the position integrated from it; it follows a
-speed reference ramped to zero at ``HOLD_DECEL``. Once the raw speed has stayed below
+encoder's rate ``z' = s_e (theta' + phid)``; it follows a speed reference ramped to zero at
+``HOLD_DECEL`` (no position loop: the aim is to stop, not to return). Once the raw speed has stayed below
 ``STOPPED_M_S`` for ``STOPPED_HOLD_S`` the vehicle disarms. Without an IMU sample taken in the
 last ``RAW_IMU_MAX_AGE_S`` (nothing left to balance the pendulum on) it disarms at once: nothing
 better exists.
@@ -32,7 +32,7 @@ from onboard.control.registry import make_controller
 from onboard.estimation import Estimate
 from onboard.model import BYQ_GS, RobotParams
 from onboard.modes.reference import SpeedReference
-from onboard.msgs import PlanarState
+from onboard.msgs import PlanarState, Reference
 from onboard.params import Param, ParamStore
 
 STOPPED_M_S = 0.2
@@ -172,7 +172,10 @@ class EstimatorFailsafe:
         self._x_m += speed * max(0.0, t_s - last)
         self._t_s = t_s
         state = PlanarState(self._x_m, speed, raw.phi_rad, raw.phid_rad_s)
-        torque, diag = brake.step(state, self._reference.update(t_s), dt_s)
+        ramp = self._reference.update(t_s)
+        # speed only: the position is the integrated raw speed, worth no position loop
+        reference = Reference(self._x_m, ramp.xd_m_s, ramp.xdd_m_s2)
+        torque, diag = brake.step(state, reference, dt_s)
         if abs(speed) < STOPPED_M_S:
             self._slow_since = self._slow_since if self._slow_since is not None else t_s
         else:

@@ -38,6 +38,7 @@ def test_given_a_corrupted_estimator_imu_at_speed_then_it_brakes_on_raw_sensors_
     r.watch(inject_s + 20.0, stop=lambda s: s.text("EKF failsafe: stopped") is not None)
     out = r.finish()
 
+    print(out.seen.texts)
     engaged = out.seen.text("deg off: braking")  # "EKF failsafe: IMU 20 deg off: braking"
     stopped = out.seen.text("EKF failsafe: stopped: disarming")
     assert engaged is not None and stopped is not None, out.seen.texts
