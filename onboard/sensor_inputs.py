@@ -43,11 +43,14 @@ class ArrivalLag:
         if self._last is not None:  # continuous across UTC midnight
             offset = self._last + math.remainder(offset - self._last, _DAY_S)
         self._last = offset
+        # a monotonic queue: the window's minimum at its head, O(1) per sample (400 Hz IMU)
         window = self._offsets
+        while window and window[-1][1] >= offset:
+            window.pop()
         window.append((received_at_s, offset))
         while window[0][0] < received_at_s - self.window_s:
             window.popleft()
-        return max(0.0, offset - min(o for _t, o in window))
+        return max(0.0, offset - window[0][1])
 
 
 @dataclass(frozen=True, slots=True)
