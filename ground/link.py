@@ -11,6 +11,8 @@ GCS heartbeat of our own, commands with COMMAND_ACK matching, STATUSTEXT history
 - Receiving happens in the caller's thread: every wait goes through :meth:`Link.recv`, which
   records STATUSTEXTs and heartbeats and hands each message to the listeners (e.g. a tlog).
   One lock covers every send and every parse (sequence numbers, signing timestamps).
+- Incoming signatures are checked by :class:`ground.signing.SignatureGuard`, not pymavlink:
+  signature first, then the timestamp (per stream, never far ahead of our clock).
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ from ground.mavtypes import (
     frame_signed,
     is_vehicle_heartbeat,
 )
+from ground.signing import DEFAULT_FUTURE_S, GuardedMAVLink, SignatureGuard, Verdict
+from ground.signing import signing_ticks as signing_ticks
 from ground.statustext import SEVERITY_WARNING, StatusText, StatusTexts
 
 DEFAULT_MASTER = "udpin:127.0.0.1:14550"
@@ -46,7 +50,6 @@ HEARTBEAT_PERIOD_S = 1.0
 ACK_TIMEOUT_S = 1.0  # per attempt; attempts repeat until the operation's time-out
 TEXT_GRACE_S = 0.6  # a refusal's STATUSTEXT may follow its COMMAND_ACK by this much
 SIGNING_LINK_ID = 1
-SIGNING_EPOCH_S = 1_420_070_400  # MAVLink 2 signing timestamps: 10 us ticks since 2015-01-01
 _POLL_S = 0.05
 Listener = Callable[[Message, bool], None]
 """Called with every message received (``False``) and sent (``True``, already packed)."""
@@ -55,7 +58,8 @@ Listener = Callable[[Message, bool], None]
 @dataclass(frozen=True, slots=True)
 class LinkOptions:
     """How to reach the vehicle. ``timeout_s`` bounds the wait for the vehicle and for each
-    operation's answers; ``sysid`` picks one vehicle when several share the link."""
+    operation's answers; ``sysid`` picks one vehicle when several share the link; a signed
+    frame stamped more than ``signing_future_s`` ahead of our clock is refused."""
 
     master: str = DEFAULT_MASTER
     sysid: int | None = None
@@ -64,11 +68,7 @@ class LinkOptions:
     source_system: int = GCS_SYSID
     source_component: int = GCS_COMPID
     heartbeat_period_s: float = HEARTBEAT_PERIOD_S
-
-
-def signing_ticks(now_s: float) -> int:
-    """The MAVLink 2 signing timestamp for UNIX time ``now_s``."""
-    return max(0, int((now_s - SIGNING_EPOCH_S) * 100_000))
+    signing_future_s: float = DEFAULT_FUTURE_S
 
 
 class Link:
@@ -118,14 +118,16 @@ class Link:
         except OSError as exc:
             reason = exc.strerror or str(exc)
             raise LinkError(f"cannot open {options.master}: {reason}") from exc
-        conn.mav = mavlink2.MAVLink(conn, srcSystem=options.source_system,
-                                    srcComponent=options.source_component)
+        conn.mav = GuardedMAVLink(conn, srcSystem=options.source_system,
+                                  srcComponent=options.source_component)
         conn.mav.robust_parsing = True
         conn.WIRE_PROTOCOL_VERSION = "2.0"
         conn.first_byte = False  # never let mavutil switch the process-wide dialect
         if options.signing_key is not None:
             conn.setup_signing(bytes(options.signing_key), sign_outgoing=True,
                                allow_unsigned_callback=None, link_id=SIGNING_LINK_ID)
+            conn.mav.guard = SignatureGuard(bytes(options.signing_key),
+                                            options.signing_future_s)
         return conn
 
     # --- vehicle -----------------------------------------------------------------------------
@@ -158,6 +160,11 @@ class Link:
         if others and self.options.sysid is not None:
             seen = ", ".join(str(s) for s in sorted({k[0] for k in others}))
             return f"{text} from sysid {self.options.sysid} (heard vehicle sysid {seen})"
+        guard = self._conn.mav.guard
+        if guard is not None and guard.counts[Verdict.FUTURE]:
+            return f"{text} ({guard.counts[Verdict.FUTURE]} signed frames stamped more than " \
+                   f"{self.options.signing_future_s:g} s ahead of this computer's clock: " \
+                   "check both clocks)"
         if self.options.signing_key is not None and signing.badsig_count:
             return f"{text} ({signing.badsig_count} frames failed the signature check: " \
                    "wrong --signing-key?)"
