@@ -21,6 +21,7 @@ from typing import Literal
 from onboard.clock import Clock, LockstepClock, WallClock, try_realtime_scheduling
 from onboard.config import VehicleConfig
 from onboard.control.params import controller_params
+from onboard.device_watch import DEVICE_WATCH_PARAMS, DevicesGone, DeviceWatch, device_probes
 from onboard.devices import DeviceConfig
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkReader, open_can_bus
 from onboard.errors import ConfigError
@@ -103,7 +104,7 @@ def all_params() -> ParamStore:
     """Every parameter of the vehicle, registered in one store."""
     store = ParamStore()
     for group in (controller_params(), SAFETY_PARAMS, MODE_PARAMS, LOOP_PARAMS,
-                  estimator_params()):
+                  estimator_params(), DEVICE_WATCH_PARAMS):
         store.register(group)
     return store
 
@@ -218,20 +219,34 @@ def _run(vehicle: Vehicle, endpoint: MavlinkEndpoint, drives: CanDriveClient,
 
     loop = ControlLoop(clock, tick, on_clock_lost=lambda: _clock_lost(vehicle))
     timer_holder.append(loop)
+    status = [0]
+
+    def gone(reason: str) -> None:  # devices gone: tell the GCS, exit 1 for the supervisor
+        endpoint.push_statustext(2, f"Devices gone ({reason}): restarting")
+        time.sleep(0.5)  # the scheduler sends it first
+        status[0] = 1
+        stop.set()
+
+    device_watch = DeviceWatch(
+        DevicesGone(device_probes(drives, vehicle.devices.imu, vehicle.devices.rtk)),
+        ticks=lambda: ticks[0], armed=lambda: vehicle.armed, on_gone=gone,
+        exit_after_s=lambda: vehicle.params.get("FS_DEV_EXIT"))
     endpoint.start()
+    device_watch.start()
     if watchdog is not None:
         watchdog.start()
     log.info("running at %g Hz on the %s clock", rate_hz, "lockstep" if lockstep else "wall")
     try:
         loop.run(stop.is_set)
     finally:
+        device_watch.stop()
         vehicle.shutdown()
         if watchdog is not None:
             watchdog.stop()
         endpoint.stop()
         if writer is not None:
             writer.close()
-    return 0
+    return status[0]
 
 
 def _lockstep_waiter(drives: CanDriveClient, nodes: tuple[int, ...]) -> Callable[[float], bool]:

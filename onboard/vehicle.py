@@ -33,6 +33,7 @@ from onboard.mavlink.vehicle_api import (
     CommandOutcome,
     SensorHealth,
     Telemetry,
+    stale_safe,
 )
 from onboard.model import NominalModel
 from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
@@ -55,6 +56,8 @@ LONG_AXIS_NODE = 0
 GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
+TELEMETRY_STALE_S = 0.5  # wall time without a tick: telemetry goes stale-safe (a lockstep
+# period whose frames were lost waits 0.25 s and still ticks; a live loop ticks every 2 ms)
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,6 +120,7 @@ class Vehicle:
         self._telemetry_every = max(1, round(rate_hz / TELEMETRY_HZ))
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
+        self._tick_wall_s = wall_fn()  # when the last tick ran (stale telemetry after it)
         self.loop_healthy = True
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan}
         self._disarm_request: str | None = None
@@ -150,6 +154,7 @@ class Vehicle:
     def tick(self, t_s: float) -> None:
         """One control period at vehicle time ``t_s``."""
         self._t_s = t_s
+        self._tick_wall_s = self._wall_fn()
         self.estimator.predict(t_s, self._torque_nm)
         drives = self.devices.drives
         snaps = [drives.snapshot(n) for n in self.devices.nodes]  # once per tick, for all below
@@ -369,6 +374,10 @@ class Vehicle:
         self._gcs_heard_at = wall_time_s
 
     def telemetry(self) -> Telemetry:
+        """The last tick's snapshot; stale-safe (sensors unhealthy, CRITICAL) once no tick has
+        run for ``TELEMETRY_STALE_S``: the health it holds is no longer known."""
+        if self._wall_fn() - self._tick_wall_s > TELEMETRY_STALE_S:
+            return stale_safe(self._telemetry)
         return self._telemetry
 
     # --- telemetry --------------------------------------------------------------------------

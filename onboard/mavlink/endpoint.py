@@ -133,6 +133,7 @@ class MavlinkEndpoint:
         self._signing_text_due = False  # refusals since that summary
         self._signing_report_at = self._store_saved_at = -1e18
         self._counters = _Counters()
+        self._stale = False  # the vehicle's telemetry was stale at the last scheduler step
         self._statustexts = StatusTextQueue(rate_hz=statustext_rate_hz)
         self._throttle = Throttle(1.0)
         self._send_lock = threading.Lock()
@@ -430,8 +431,11 @@ class MavlinkEndpoint:
     def _tick(self, now: float) -> float:
         """One scheduler step; returns when the next one is wanted."""
         due = self.streams.due(now)
+        snapshot = self._vehicle.telemetry()
+        if snapshot.stale != self._stale:  # the loop stopped or came back: say so at once
+            self._stale = snapshot.stale
+            due = [*dict.fromkeys([*due, tm.MSG_HEARTBEAT, tm.MSG_SYS_STATUS])]
         if due:
-            snapshot = self._vehicle.telemetry()
             errors = self._comm_errors()
             for msg_id in due:
                 for msg in tm.build(msg_id, snapshot, errors):

@@ -8,7 +8,7 @@ the forward axis of the robot is local x (NED north), phi is the pendulum pitch.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 from onboard.modes import Mission
@@ -82,6 +82,18 @@ class Telemetry:
     controller: str = "fai-hsmc"
     diagnostics: tuple[tuple[str, float], ...] = ()
     """Controller internals (names <= 10 chars) for NAMED_VALUE_FLOAT."""
+    stale: bool = False
+    """No control tick for a while (:func:`stale_safe`): nothing here is current."""
+
+
+def stale_safe(t: Telemetry) -> Telemetry:
+    """``t`` as it must be published when the control loop stopped ticking (the simulator or
+    the drives' bus died, the loop hangs): every sensor still present but unhealthy, the
+    estimator unhealthy, the system CRITICAL, as ArduPilot reports a failed sensor; the last
+    values stay, marked ``stale``."""
+    sensors = replace(t.sensors, imu_healthy=False, gps_healthy=False, motors_healthy=False,
+                      estimator_healthy=False)
+    return replace(t, system_status=MAV_STATE_CRITICAL, sensors=sensors, stale=True)
 
 
 class VehicleCommands(Protocol):
