@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test soak bench lint venv clean mavproxy-check results
+.PHONY: demo test soak bench fuzz lint venv clean mavproxy-check results
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,13 @@ soak: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.run
+
+# Hostile inputs against the real parts (bench/fuzz): MAVLink datagrams, CAN frames, Xbus and
+# NMEA bytes, configuration and gains files; counts, crashes and max |torque| per target
+# (~4 min on 2 loaded cores). make test keeps the short property-based tests/unit/fuzz.
+FUZZ_BUDGET ?= 200000
+fuzz: $(STAMP)
+	$(BIN)/python -m bench.fuzz --budget $(FUZZ_BUDGET)
 
 # docs/results.md and docs/figures/: compare, ablate and robustness on the desk (~5 min on 2 free
 # cores; uses docs/gains/<controller>.toml where present).

@@ -36,6 +36,9 @@ def load_gains_file(path: str | Path) -> GainsFile:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ControllerConfigError(f"cannot read gains file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ControllerConfigError(f"gains file {path} is not UTF-8 text (byte {exc.start}): "
+                                    "a TOML file is expected") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ControllerConfigError(f"gains file {path} is not valid TOML: {exc}") from exc
     unknown = sorted(set(data) - {"controller", "preset", "gains", "variant", "meta"})

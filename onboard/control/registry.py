@@ -7,6 +7,7 @@ files, the tuner and (later) the parameter store share one path.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import fields, replace
 from typing import Any
@@ -69,6 +70,7 @@ def make_controller(
             f"unknown {name} setting(s) {', '.join(unknown)}; "
             f"known: {', '.join(setting_names(name))}"
         )
+    _check_types(name, _base_values(name, preset), settings)
     if name == "fai-hsmc":
         if gravity_factor is not None:
             settings["gravity_factor"] = gravity_factor
@@ -78,6 +80,35 @@ def make_controller(
     gains = replace(presets[preset], **settings)
     model = NominalModel(params, gravity_factor=1.0 if gravity_factor is None else gravity_factor)
     return cls(gains=gains, model=model, torque_limit_nm=params.torque_limit_nm)
+
+
+def _base_values(name: str, preset: str) -> dict[str, Any]:
+    """Every settable field of ``preset`` with its value (gains, and F-AIHSMC's variant)."""
+    if name == "fai-hsmc":
+        config = faihsmc.PRESETS[preset]
+        parts: tuple[Any, ...] = (config.gains, config.variant)
+    else:
+        parts = (_BASELINES[name][1][preset],)
+    return {f.name: getattr(part, f.name) for part in parts for f in fields(part)}
+
+
+def _check_types(name: str, base: Mapping[str, Any], settings: Mapping[str, Any]) -> None:
+    """Each setting has its field's kind: a finite number for a number, a flag for a flag,
+    text for text, a table for options (a gains file may hold anything)."""
+    for key, value in settings.items():
+        default = base[key]
+        if isinstance(default, bool):
+            ok, kind = isinstance(value, bool), "true or false"
+        elif isinstance(default, int | float):
+            ok = (isinstance(value, int | float) and not isinstance(value, bool)
+                  and math.isfinite(value))
+            kind = "a finite number"
+        elif isinstance(default, str):
+            ok, kind = isinstance(value, str), "a string"
+        else:
+            ok, kind = isinstance(value, tuple), "a table"
+        if not ok:
+            raise ControllerConfigError(f"{name} setting {key} must be {kind}, not {value!r}")
 
 
 def _check_name(name: str) -> None:
