@@ -22,10 +22,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from inspect import signature
 from typing import Any, Literal
 
 from onboard.control.base import Diagnostics, sat
 from onboard.control.faihsmc_surfaces import Affine, SurfaceChain, make_surface_chain
+from onboard.fractional import METHODS
 from onboard.model import BYQ_GS, NominalModel, RobotParams
 from onboard.msgs import PlanarState, Reference
 
@@ -52,6 +54,22 @@ class FaiHsmcGains:
     eta_max: float = 2.0
     mu0: float = 0.0
     eta0: float = 0.0
+    adapt_deadzone: float = 0.0
+    """``Phi`` of the adaptation dead zone: the laws use ``S_D = S - Phi sat(S/Phi)`` (0 inside
+    ``|S| <= Phi``; Slotine and Li's boundary-layer adaptation). 0 = off."""
+    leak_per_s: float = 0.0
+    """``sigma`` of the sigma-modification (leakage): ``- sigma (mu_i - mu0)`` (and eta) in the
+    laws, so an estimate pushed up by a transient relaxes back. 0 = off."""
+
+    def __post_init__(self) -> None:
+        if not self.sat_boundary > 0.0:  # also NaN; the law divides by it
+            raise ValueError(f"FAI sat_boundary must be > 0, got {self.sat_boundary}")
+        if not (self.adapt_deadzone >= 0.0 and self.leak_per_s >= 0.0):
+            raise ValueError(f"FAI adapt_deadzone and leak_per_s must be >= 0, got "
+                             f"{self.adapt_deadzone}, {self.leak_per_s}")
+        if not (self.mu_max >= 0.0 and self.eta_max >= 0.0):
+            raise ValueError(f"FAI mu_max and eta_max must be >= 0, got {self.mu_max}, "
+                             f"{self.eta_max}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,6 +97,27 @@ class FaiHsmcVariant:
     feedforward: Literal["model", "printed", "off"] = "model"
     balance: Literal["drag", "rolling", "printed"] = "drag"
     switching: Literal["smooth", "sign"] = "smooth"
+
+    def __post_init__(self) -> None:
+        for name, allowed in VARIANT_CHOICES.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"FAI {name} must be one of {', '.join(allowed)}, not "
+                                 f"{getattr(self, name)!r}")
+        if not 0.0 < self.gravity_factor < math.inf:
+            raise ValueError(f"FAI gravity_factor must be > 0, got {self.gravity_factor}")
+        known = signature(METHODS[self.fractional]).parameters
+        unknown = sorted(k for k, _v in self.fractional_options if k not in known or k in (
+            "order", "dt_s"))
+        if unknown:
+            raise ValueError(f"unknown {self.fractional} option(s) {', '.join(unknown)}")
+
+
+VARIANT_CHOICES: dict[str, tuple[str, ...]] = {
+    "fractional": ("cfe", "oustaloup", "gl"), "torque_solve": ("current", "previous"),
+    "adaptation": ("lyapunov", "printed", "off"), "feedforward": ("model", "printed", "off"),
+    "balance": ("drag", "rolling", "printed"), "switching": ("smooth", "sign"),
+}
+"""The values each :class:`FaiHsmcVariant` choice may take (its ``Literal`` types)."""
 
 
 PRINTED_VARIANT = FaiHsmcVariant(
@@ -293,16 +332,20 @@ class FaiHsmc:
         g = self.config.gains
         boundary, mu_max, eta_max = g.sat_boundary, g.mu_max, g.eta_max
         mu, eta = self._mu, self._eta
+        zone = g.adapt_deadzone
+        if zone > 0.0:  # S_D = S - Phi sat(S / Phi)
+            s = s - zone if s > zone else s + zone if s < -zone else 0.0
+        leak = g.leak_per_s * dt_s
         y = sd1 / boundary
         sat1 = -1.0 if y < -1.0 else 1.0 if y > 1.0 else y
-        m = mu[0] + g.rho1 * s * sat1 * dt_s
-        n = eta[0] + g.kappa1 * s * s1 * dt_s
+        m = mu[0] + g.rho1 * s * sat1 * dt_s - leak * (mu[0] - g.mu0)
+        n = eta[0] + g.kappa1 * s * s1 * dt_s - leak * (eta[0] - g.eta0)
         mu[0] = 0.0 if m < 0.0 else mu_max if m > mu_max else m
         eta[0] = 0.0 if n < 0.0 else eta_max if n > eta_max else n
         y = sd2 / boundary
         sat2 = -1.0 if y < -1.0 else 1.0 if y > 1.0 else y
-        m = mu[1] + g.rho2 * s * sat2 * dt_s
-        n = eta[1] + g.kappa2 * s * s2 * dt_s
+        m = mu[1] + g.rho2 * s * sat2 * dt_s - leak * (mu[1] - g.mu0)
+        n = eta[1] + g.kappa2 * s * s2 * dt_s - leak * (eta[1] - g.eta0)
         mu[1] = 0.0 if m < 0.0 else mu_max if m > mu_max else m
         eta[1] = 0.0 if n < 0.0 else eta_max if n > eta_max else n
 
@@ -313,6 +356,11 @@ class FaiHsmc:
             return
         rho, kappa = (g.rho1, g.rho2), (g.kappa1, g.kappa2)
         smooth, boundary = self.config.variant.switching == "smooth", g.sat_boundary
+        leak = 0.0
+        if mode == "lyapunov":
+            zone, leak = g.adapt_deadzone, g.leak_per_s * dt_s
+            if zone > 0.0:
+                s = s - zone if s > zone else s + zone if s < -zone else 0.0
         for i in range(2):
             if mode == "lyapunov":
                 if smooth:  # sat() inline: clamp(v / boundary, -1, 1)
@@ -327,8 +375,8 @@ class FaiHsmc:
                 mu_rate = rho[i] * s_i[i] * _sign(sdot_i[i])
                 eta_rate = kappa[i] * s_i[i]
                 low_mu, low_eta = -g.mu_max, -g.eta_max
-            mu = self._mu[i] + mu_rate * dt_s  # clamp() inline
-            eta = self._eta[i] + eta_rate * dt_s
+            mu = self._mu[i] + mu_rate * dt_s - leak * (self._mu[i] - g.mu0)  # clamp() inline
+            eta = self._eta[i] + eta_rate * dt_s - leak * (self._eta[i] - g.eta0)
             high_mu, high_eta = g.mu_max, g.eta_max
             self._mu[i] = low_mu if mu < low_mu else high_mu if mu > high_mu else mu
             self._eta[i] = low_eta if eta < low_eta else high_eta if eta > high_eta else eta

@@ -128,6 +128,10 @@ _FAI_ROWS: tuple[GainRow, ...] = (
     GainRow("eta_max", "ETA_MAX", 0.0, 100.0, "", "projection bound of eta_i"),
     GainRow("mu0", "MU0", 0.0, 100.0, "", "initial (or fixed, adaptation off) mu_i"),
     GainRow("eta0", "ETA0", 0.0, 100.0, "", "initial (or fixed, adaptation off) eta_i"),
+    GainRow("adapt_deadzone", "ADAPT_DZ", 0.0, 100.0, "", "adaptation dead zone Phi on S "
+            "(laws use S - Phi sat(S/Phi)); 0 off"),
+    GainRow("leak_per_s", "LEAK", 0.0, 10.0, "1/s", "leakage sigma of the adaptive laws "
+            "(- sigma (mu_i - mu0)); 0 off"),
 )
 _FAI_ENUMS: tuple[EnumRow, ...] = (  # choice order is the wire value: append, never reorder
     EnumRow("fractional", "FRAC", ("cfe", "oustaloup", "gl"), "fractional operator"),
