@@ -184,5 +184,8 @@ def run(tally: Tally, budget: int, rng: random.Random) -> None:
                 problem = rig.unsafe(params_too=i % 200 == 0 or i == share - 1)
                 if problem is not None:
                     tally.violation(problem)
+            stats = rig.endpoint.stats()
+            tally.refusals += sum(stats[k] for k in ("refused_unsigned", "refused_bad_signature",
+                                                     "refused_replay"))
         finally:
             rig.close()
