@@ -5,8 +5,8 @@ machine allows) while the onboard process's RSS is sampled.
 (deselected by default; ``make soak`` or ``pytest -m soak tests/faults``) and runs
 ``SOAK_SIM_S`` simulated seconds (default 3600). Asserted: no RSS growth after warm-up, no
 disarm and no failsafe (no estimator divergence), the estimate within 5 cm of the truth, the
-F-AIHSMC adaptive gains finite and inside their projection bounds, and an onboard log with one
-row per control period and no gap.
+F-AIHSMC adaptive gains finite, inside their projection bounds and at them at most 5 % of the
+time, and an onboard log with one row per control period and no gap.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ SEGMENT_S = 15.0
 SAMPLE_S = 5.0  # RSS sampling period (simulated)
 PERIOD_S = 1.0 / 500.0
 GAIN_BOUND = 2.0  # FaiHsmcGains.mu_max / eta_max (projection)
+MAX_AT_BOUND = 0.05  # share of the time any adaptive gain may sit at the bound (0-0.1 % seen)
 ADAPTIVE = ("diag_mu1", "diag_mu2", "diag_eta1", "diag_eta2")
 SOAK_SIM_S = float(os.environ.get("SOAK_SIM_S", "3600"))
 
@@ -42,8 +43,8 @@ class LogScan:
     gain_abs_max: dict[str, float]
     gains_finite: bool
     gains_last: dict[str, float]
-    mu1_at_bound: float
-    """Share of the armed rows with |mu1| at its projection bound."""
+    at_bound: dict[str, float]
+    """Share of the armed rows with each adaptive gain at its projection bound."""
     t_1hz: np.ndarray
     x_1hz: np.ndarray
 
@@ -51,7 +52,8 @@ class LogScan:
 def scan_log(reader: LogReader, arm_s: float) -> LogScan:
     names = [c.name for c in reader.columns]
     col = {n: names.index(n) for n in ("t_s", "x_m", "armed", *ADAPTIVE)}
-    rows, gap, armed_ok, finite, armed_rows, at_bound = 0, 0.0, True, True, 0, 0
+    rows, gap, armed_ok, finite, armed_rows = 0, 0.0, True, True, 0
+    at_bound = dict.fromkeys(ADAPTIVE, 0)
     gmax = dict.fromkeys(ADAPTIVE, 0.0)
     last: dict[str, float] = {}
     t_prev: float | None = None
@@ -65,9 +67,9 @@ def scan_log(reader: LogReader, arm_s: float) -> LogScan:
         after = t >= arm_s
         armed_ok &= bool((block[col["armed"]][after] > 0.5).all())
         armed_rows += int(after.sum())
-        at_bound += int((np.abs(block[col["diag_mu1"]][after]) >= 0.999 * GAIN_BOUND).sum())
         for name in ADAPTIVE:
             g = block[col[name]][after]
+            at_bound[name] += int((np.abs(g) >= 0.999 * GAIN_BOUND).sum())
             if g.size:
                 finite &= bool(np.isfinite(g).all())
                 gmax[name] = max(gmax[name], float(np.abs(g).max()))
@@ -75,7 +77,8 @@ def scan_log(reader: LogReader, arm_s: float) -> LogScan:
         pick = np.round(t / PERIOD_S) % 500 == 0
         ts.append(t[pick])
         xs.append(block[col["x_m"]][pick])
-    return LogScan(rows, gap, armed_ok, gmax, finite, last, at_bound / max(armed_rows, 1),
+    return LogScan(rows, gap, armed_ok, gmax, finite, last,
+                   {k: n / max(armed_rows, 1) for k, n in at_bound.items()},
                    np.concatenate(ts), np.concatenate(xs))
 
 
@@ -119,13 +122,14 @@ def soak(rig: Any, faults: Any, sim_s: float, warmup_s: float, rss_growth_kib: i
           f"{growth} KiB; rows {scan.rows} for {summary['core']['steps']} steps, largest gap "
           f"{scan.max_gap_s * 1e3:.1f} ms; x error max {err.max() * 1e3:.1f} mm; adaptive |max| "
           f"{ {k: round(v, 3) for k, v in scan.gain_abs_max.items()} } last "
-          f"{ {k: round(v, 3) for k, v in scan.gains_last.items()} } (mu1 at the bound "
-          f"{scan.mu1_at_bound:.0%} of the time); texts {texts}")
+          f"{ {k: round(v, 3) for k, v in scan.gains_last.items()} } (at the bound "
+          f"{ {k: f'{v:.1%}' for k, v in scan.at_bound.items()} } of the time); texts {texts}")
     assert out_rc == 0 and not reader.torn_tail
     assert growth < rss_growth_kib
     assert scan.armed_after_arm and not any("Failsafe" in t or "EKF" in t for t in texts)
     assert math.isfinite(err.max()) and err.max() < 0.05
     assert scan.gains_finite and max(scan.gain_abs_max.values()) <= GAIN_BOUND
+    assert max(scan.at_bound.values()) <= MAX_AT_BOUND  # dead zone + leakage: no drift to it
     assert abs(scan.rows - summary["core"]["steps"]) <= 2  # one row per control period
     assert scan.max_gap_s < 1.5 * PERIOD_S
 

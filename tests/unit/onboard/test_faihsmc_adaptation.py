@@ -16,7 +16,8 @@ DT_S = 0.002
 
 
 def adapted(**gains: float) -> FaiHsmc:
-    c = FaiHsmc(config_with(PRESETS["default"], **gains))
+    c = FaiHsmc(config_with(PRESETS["default"], **{"adapt_deadzone": 0.0, "leak_per_s": 0.0,
+                                                   **gains}))
     c._mu, c._eta = [1.0, 1.0], [1.0, 1.0]
     return c
 
