@@ -138,12 +138,12 @@ PRESETS: dict[str, FaiHsmcConfig] = {
     # paper-alpha1; docs/results.md section 0): alpha = 1 and the four corrections. Cost 26.4
     # against paper-alpha1's 63.3; converges on every robot of the plant family at 3-4 m/s.
     # Adaptation dead zone 1.0 (twice the p99 of |S| while driving steadily on the emulated
-    # sensors) and leakage 0.05 1/s: without them sensor noise drives mu_i to the projection
-    # bound (docs/reliability.md, "Resolved"); the paper's experiments are unchanged.
+    # sensors) and leakage 0.01 1/s (100 s): without them sensor noise drives mu_i to the
+    # projection bound (docs/reliability.md, "Resolved"); the paper's experiments are unchanged.
     "default": FaiHsmcConfig(FaiHsmcGains(
         k1=0.969454, k2=2.98991, c1=33.5047, c2=9.89664, eps1=27.2588, eps2=5.04872,
         rho1=3.7612, rho2=62.486, kappa1=12.7171, kappa2=96.4305, alpha=1.0,
-        sat_boundary=0.0330667, adapt_deadzone=1.0, leak_per_s=0.05), FaiHsmcVariant()),
+        sat_boundary=0.0330667, adapt_deadzone=1.0, leak_per_s=0.01), FaiHsmcVariant()),
     # The paper's gains with alpha = 1 and the four corrections (paper-notes section 9): the
     # default before tuning.
     "paper-alpha1": FaiHsmcConfig(FaiHsmcGains(alpha=1.0), FaiHsmcVariant()),
