@@ -17,9 +17,9 @@ speed (zero torque lets the pendulum swing free, and the shell rolls on). So a f
 ``phid = s_i rate`` from the IMU, the shell speed ``xd = R (s_e z' - phid)`` from the drive
 encoder's rate ``z' = s_e (theta' + phid)``; it follows a speed reference ramped to zero at
 ``HOLD_DECEL`` (no position loop: the aim is to stop, not to return). Once the raw speed has
-stayed below ``STOPPED_M_S`` for ``STOPPED_HOLD_S`` the vehicle disarms. Without an IMU sample taken in the
-last ``RAW_IMU_MAX_AGE_S`` (nothing left to balance the pendulum on) it disarms at once: nothing
-better exists.
+stayed below ``STOPPED_M_S`` for ``STOPPED_HOLD_S`` the vehicle disarms. Without an IMU sample
+taken in the last ``RAW_IMU_MAX_AGE_S`` (nothing left to balance the pendulum on) it disarms at
+once: nothing better exists.
 """
 
 from __future__ import annotations
