@@ -31,11 +31,16 @@ class Clock(Protocol):
 class WallClock:
     """Deadline-based fixed rate on ``time.monotonic`` (no drift). A tick that starts more than
     one period late is an overrun: it is counted and the schedule restarts from now instead of
-    firing a burst of catch-up ticks."""
+    firing a burst of catch-up ticks.
 
-    def __init__(self, rate_hz: float, time_fn: Callable[[], float] = time.monotonic) -> None:
+    ``wait_until(deadline_s)`` spends the wait (``IoPoller.wait_until``: reading the devices in
+    this thread); None sleeps. The last ``SPIN_S`` before the deadline is spun either way."""
+
+    def __init__(self, rate_hz: float, time_fn: Callable[[], float] = time.monotonic,
+                 wait_until: Callable[[float], None] | None = None) -> None:
         self.period_s = 1.0 / rate_hz
         self.overruns = 0
+        self._wait_until = wait_until
         self._time_fn = time_fn
         self._index = 0
         self._start = time_fn()
@@ -50,7 +55,10 @@ class WallClock:
             self._deadline += skipped * self.period_s
         remaining = self._deadline - now
         if remaining > SPIN_S:
-            time.sleep(remaining - SPIN_S)
+            if self._wait_until is not None:
+                self._wait_until(self._deadline - SPIN_S)
+            else:
+                time.sleep(remaining - SPIN_S)
         while self._time_fn() < self._deadline:
             pass
         t_s = self._index * self.period_s

@@ -42,6 +42,7 @@ from onboard.protocols import odrive_can as oc
 LOG = logging.getLogger(__name__)
 
 RECV_POLL_S = 0.1  # reader wake-up period (bounds close() latency)
+MAX_FRAMES_PER_READ = 64  # read_ready() returns after this many (the loop must get its tick)
 ERROR_BACKOFF_S = 0.1  # pause after a receive error, so a dead bus does not spin
 
 
@@ -80,7 +81,7 @@ class _Node:
         "axis_error", "axis_state", "bus_current_a", "bus_frames", "bus_rx_time_s",
         "bus_voltage_v", "clamped", "encoder_bus_time_s", "encoder_frames", "encoder_rate",
         "encoder_rx_time_s", "heartbeat_frames", "heartbeat_rate", "heartbeat_rx_time_s",
-        "last_send_ok", "last_torque_nm", "malformed", "node_id", "pos_turns",
+        "last_send_ok", "late_frames", "last_torque_nm", "malformed", "node_id", "pos_turns",
         "procedure_result", "send_errors", "torque_commands", "trajectory_done", "vel_turns_s",
     )
 
@@ -99,7 +100,7 @@ class _Node:
         self.bus_current_a: float | None = None
         self.bus_rx_time_s: float | None = None
         self.encoder_frames = self.heartbeat_frames = self.bus_frames = self.malformed = 0
-        self.send_errors = self.torque_commands = self.clamped = 0
+        self.send_errors = self.torque_commands = self.clamped = self.late_frames = 0
         self.last_send_ok = True
         self.last_torque_nm: float | None = None
         self.encoder_rate = RateEstimator(window_s)
@@ -109,8 +110,10 @@ class _Node:
 class CanDriveClient:
     """Client of the CANSimple drives ``config.nodes`` on ``bus``.
 
-    :meth:`start` runs a reader thread (``bus.recv``); alternatively do not start it and pass
-    :meth:`on_message_received` to a ``can.Notifier``. Every public method is thread-safe.
+    :meth:`start` runs a reader thread (``bus.recv``); alternatively do not start it and let
+    the loop's :class:`~onboard.drivers.io_poller.IoPoller` call :meth:`read_ready` when the
+    bus's :meth:`fileno` is readable, or pass :meth:`on_message_received` to a
+    ``can.Notifier``. Every public method is thread-safe.
     ``time_fn`` stamps receptions and judges timeouts (monotonic seconds by default).
     """
 
@@ -180,6 +183,29 @@ class CanDriveClient:
             if msg is not None:
                 self.on_message_received(msg)
 
+    def fileno(self) -> int:
+        """The bus's descriptor (raises NotImplementedError for a bus without one)."""
+        return int(self.bus.fileno())
+
+    def read_ready(self) -> bool:
+        """Read the frames waiting on the bus without blocking (at most
+        ``MAX_FRAMES_PER_READ``); False (counted) if the bus failed. For the loop's poller."""
+        try:
+            for _ in range(MAX_FRAMES_PER_READ):
+                msg = self.bus.recv(0.0)
+                if msg is None:
+                    break
+                self.on_message_received(msg)
+        except Exception as exc:  # noqa: BLE001 - backends raise anything; never die
+            with self._cond:
+                self._receive_errors += 1
+                self._last_error = f"receive failed: {exc}"
+                first = self._receive_errors == 1
+            LOG.log(logging.WARNING if first else logging.DEBUG,
+                    "CAN receive on %s failed: %s", self.bus.channel_info, exc)
+            return False
+        return True
+
     # -- reception -------------------------------------------------------------------------
 
     def on_message_received(self, msg: can.Message) -> None:
@@ -217,6 +243,9 @@ class CanDriveClient:
     def _apply(self, node: _Node, msg: oc.Message | oc.RemoteRequest, now: float,
                bus_time_s: float) -> None:
         if isinstance(msg, oc.GetEncoderEstimates):
+            last = node.encoder_rx_time_s
+            if last is not None and now - last > self.config.encoder_late_s:
+                node.late_frames += 1
             node.pos_turns, node.vel_turns_s = msg.pos_turns, msg.vel_turns_s
             node.encoder_rx_time_s, node.encoder_bus_time_s = now, bus_time_s
             node.encoder_frames += 1
@@ -327,7 +356,7 @@ class CanDriveClient:
             n.encoder_bus_time_s, n.heartbeat_rx_time_s, n.bus_voltage_v, n.bus_current_a,
             n.bus_rx_time_s, n.encoder_frames, n.heartbeat_frames, n.bus_frames, n.malformed,
             n.send_errors, n.torque_commands, n.clamped, n.last_torque_nm,
-            n.encoder_rate.rate_hz(now), n.heartbeat_rate.rate_hz(now), faults)
+            n.encoder_rate.rate_hz(now), n.heartbeat_rate.rate_hz(now), faults, n.late_frames)
 
     # -- commands --------------------------------------------------------------------------
 

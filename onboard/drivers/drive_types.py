@@ -21,6 +21,7 @@ TURN_RAD = 2.0 * math.pi
 DEFAULT_CONTROL_PERIOD_S = 1.0 / 500.0
 DEFAULT_HEARTBEAT_TIMEOUT_S = 0.3  # ODrive sends a heartbeat every 100 ms by default
 DEFAULT_ENCODER_TIMEOUT_S = 3 * DEFAULT_CONTROL_PERIOD_S
+DEFAULT_ENCODER_LATE_S = 0.01  # an encoder frame this long after its predecessor is late
 DEFAULT_TORQUE_LIMIT_NM = 8.0  # motor torque limit (paper-notes, plant parameters)
 DEFAULT_SEND_TIMEOUT_S = 0.01
 _KNOWN_AXIS_ERRORS = sum(AxisError)
@@ -46,6 +47,7 @@ class DriveClientConfig:
     encoder_timeout_s: float = DEFAULT_ENCODER_TIMEOUT_S
     send_timeout_s: float = DEFAULT_SEND_TIMEOUT_S
     rate_window_s: float = 1.0
+    encoder_late_s: float = DEFAULT_ENCODER_LATE_S
 
     def __post_init__(self) -> None:
         if len(set(self.nodes)) != len(self.nodes):
@@ -54,7 +56,7 @@ class DriveClientConfig:
             if isinstance(node, bool) or not isinstance(node, int) or not 0 <= node <= MAX_NODE_ID:
                 raise ConfigError(f"drive node id {node!r} must be an integer in 0..63")
         for name in ("torque_limit_nm", "heartbeat_timeout_s", "encoder_timeout_s",
-                     "send_timeout_s", "rate_window_s"):
+                     "send_timeout_s", "rate_window_s", "encoder_late_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"drive client {name} must be a positive number, not {value!r}")
@@ -101,6 +103,8 @@ class DriveSnapshot(NamedTuple):
     encoder_hz: float
     heartbeat_hz: float
     faults: DriveFault
+    late_frames: int = 0
+    """Encoder estimates received more than ``encoder_late_s`` after the previous one."""
 
     @property
     def healthy(self) -> bool:

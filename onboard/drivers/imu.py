@@ -104,11 +104,12 @@ class ImuReader(SerialReader):
     @classmethod
     def open(cls, port: str, baud: int = DEFAULT_IMU_BAUD, *,
              time_fn: Callable[[], float] = time.monotonic,
-             timeout_s: float = DEFAULT_IMU_TIMEOUT_S) -> ImuReader:
-        """Open the serial port (raises DeviceError naming it) and return a started reader."""
+             timeout_s: float = DEFAULT_IMU_TIMEOUT_S, start: bool = True) -> ImuReader:
+        """Open the serial port (raises DeviceError naming it) and return the reader, its
+        thread started unless ``start`` is False (then an IoPoller reads it)."""
         reader = cls(open_serial(port, baud, "IMU"), name=port, time_fn=time_fn,
                      timeout_s=timeout_s)
-        return reader.start()
+        return reader.start() if start else reader
 
     def _on_bytes(self, data: bytes, now_s: float) -> None:
         for item in self._deframer.feed(data):

@@ -131,11 +131,12 @@ class RtkReader(SerialReader):
     @classmethod
     def open(cls, port: str, baud: int = DEFAULT_RTK_BAUD, *,
              time_fn: Callable[[], float] = time.monotonic,
-             timeout_s: float = DEFAULT_RTK_TIMEOUT_S) -> RtkReader:
-        """Open the serial port (raises DeviceError naming it) and return a started reader."""
+             timeout_s: float = DEFAULT_RTK_TIMEOUT_S, start: bool = True) -> RtkReader:
+        """Open the serial port (raises DeviceError naming it) and return the reader, its
+        thread started unless ``start`` is False (then an IoPoller reads it)."""
         reader = cls(open_serial(port, baud, "RTK"), name=port, time_fn=time_fn,
                      timeout_s=timeout_s)
-        return reader.start()
+        return reader.start() if start else reader
 
     def _on_bytes(self, data: bytes, now_s: float) -> None:
         fix = self._fix

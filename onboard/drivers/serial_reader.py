@@ -109,6 +109,40 @@ class SerialReader:
                  tb: TracebackType | None) -> None:
         self.close()
 
+    def fileno(self) -> int:
+        """The port's descriptor, for the loop's poller (AttributeError / OSError: none)."""
+        fileno = getattr(self.port, "fileno", None)
+        if fileno is None:
+            raise AttributeError(f"{self.label} port {self.name} has no file descriptor")
+        return int(fileno())
+
+    def read_ready(self) -> bool:
+        """Read what has arrived without blocking and handle it (the loop's poller calls it
+        when the descriptor is readable); False (counted) when the read fails or the
+        descriptor is readable with nothing to read (device gone, pty closed)."""
+        try:
+            waiting = self.port.in_waiting
+            data = self.port.read(min(waiting, MAX_READ_BYTES)) if waiting > 0 else b""
+        except Exception as exc:  # noqa: BLE001 - pyserial raises many kinds; never die
+            self._count_error(f"read failed: {exc}")
+            return False
+        if not data:
+            self._count_error("readable but no data (device closed?)")
+            return False
+        now = self._time()
+        with self._lock:
+            self._bytes += len(data)
+            self._on_bytes(data, now)
+        return True
+
+    def _count_error(self, text: str) -> None:
+        with self._lock:
+            self._read_errors += 1
+            self._last_error = text
+            first = self._read_errors == 1
+        LOG.log(logging.WARNING if first else logging.DEBUG, "%s %s: %s", self.label,
+                self.name, text)
+
     def _run(self) -> None:
         port = self.port
         while not self._stop.is_set():
