@@ -29,6 +29,10 @@ class SafetyConfig:
     rtk_fix_min: int = 4
     loop_stall_s: float = 0.2
     drive_timeout_s: float = 0.3
+    encoder_timeout_s: float = 0.1
+    drive_recover_s: float = 0.5
+    brake_max_s: float = 3.0
+    brake_stop_m_s: float = 0.1
 
 
 SAFETY_PARAMS = (
@@ -42,6 +46,25 @@ SAFETY_PARAMS = (
           "GCS failsafe"),
     Param("ARM_RTK_MIN", 4.0, 0.0, 5.0, "", "Lowest GGA fix quality that allows arming "
           "(4 RTK fixed, 5 float, 1 single, 0 none)", integer=True),
+    # Device timeouts (vehicle time). The ODrive's own watchdog idles the motor 100 ms after
+    # the last command; the host gives the drive's encoder stream the same 100 ms (50 frames
+    # at 500 Hz) before calling it lost: 10 % random frame loss never loses 50 in a row.
+    Param("FS_ENC_LATE", 0.01, 0.002, 0.1, "s", "An encoder estimate arriving this long after "
+          "the previous one is late: counted and warned about, nothing else"),
+    Param("FS_ENC_TIMEOUT", 0.1, 0.005, 0.5, "s", "No encoder estimate from a drive for this "
+          "long: the drive is lost (brake in HOLD, then disarm)", reboot_required=True),
+    Param("FS_HB_TIMEOUT", 0.35, 0.15, 2.0, "s", "No heartbeat from a drive for this long "
+          "(ODrive: one per 100 ms): the drive is lost", reboot_required=True),
+    Param("FS_DRV_RECOVER", 0.5, 0.0, 10.0, "s", "A lost drive counts as back only after "
+          "this long healthy without a break (hysteresis)"),
+    Param("FS_DRV_BRAKE", 3.0, 0.0, 20.0, "s", "A lost drive: brake in HOLD with the "
+          "estimate for at most this long (or until below FS_BRAKE_STOP), then disarm"),
+    Param("FS_BRAKE_STOP", 0.1, 0.0, 2.0, "m/s", "Braking after a lost drive ends in a "
+          "disarm once the estimated speed is below this"),
+    Param("FS_IMU_TIMEOUT", 0.05, 0.005, 1.0, "s", "No IMU sample for this long: the IMU is "
+          "unhealthy (SYS_STATUS; the estimator has its own)", reboot_required=True),
+    Param("FS_RTK_TIMEOUT", 0.5, 0.1, 5.0, "s", "No GGA for this long: the RTK receiver is "
+          "unhealthy (SYS_STATUS; the estimator has its own)", reboot_required=True),
 )
 
 
@@ -53,6 +76,10 @@ def safety_config(store: ParamStore) -> SafetyConfig:
         gcs_failsafe_enabled=store.get("FS_GCS_ENABLE") >= 1.0,
         gcs_timeout_s=store.get("FS_GCS_TIMEOUT"),
         rtk_fix_min=int(store.get("ARM_RTK_MIN")),
+        encoder_timeout_s=store.get("FS_ENC_TIMEOUT"),
+        drive_recover_s=store.get("FS_DRV_RECOVER"),
+        brake_max_s=store.get("FS_DRV_BRAKE"),
+        brake_stop_m_s=store.get("FS_BRAKE_STOP"),
     )
 
 
@@ -68,12 +95,15 @@ class VehicleHealth:
     estimator_inconsistent: bool
     rtk_fix_quality: int
     loop_healthy: bool
+    drives_silent: tuple[bool, ...] = ()
+    """Per drive: unhealthy ONLY by a timeout (the drive may still take commands)."""
 
 
 class Action(Enum):
     """What a failsafe asks the vehicle to do."""
 
     HOLD = "HOLD"
+    BRAKE = "BRAKE"  # HOLD now, disarm once stopped (onboard.drive_loss)
     DISARM = "DISARM"
 
 
@@ -128,15 +158,22 @@ class Failsafes:
         """The most severe failsafe due now, or None. ``gcs_silence_s`` is the wall time since
         the last GCS heartbeat (None: never heard one, which does not trigger)."""
         c = self.config
-        for node, (found, healthy) in enumerate(
-            zip(health.drives_found, health.drives_healthy, strict=True)
+        silent = health.drives_silent or (False,) * len(health.drives_found)
+        brake = None
+        for node, (found, healthy, quiet) in enumerate(
+            zip(health.drives_found, health.drives_healthy, silent, strict=True)
         ):
             if not (found and healthy):
-                return FailsafeEvent(Action.DISARM, f"drive {node} timeout")
+                if found and quiet:  # only silent: brake with what is still known
+                    brake = brake or FailsafeEvent(Action.BRAKE, f"drive {node} lost")
+                else:
+                    return FailsafeEvent(Action.DISARM, f"drive {node} fault")
         if health.estimator_diverged:
             return FailsafeEvent(Action.DISARM, "estimator diverged")
         if not (math.isfinite(speed_m_s) and math.isfinite(lean_rad)):
             return FailsafeEvent(Action.DISARM, "state not finite")
+        if brake is not None:
+            return brake
         if not in_hold and abs(speed_m_s) > c.speed_max_m_s:
             return FailsafeEvent(Action.HOLD, f"speed {abs(speed_m_s):.1f} m/s over SPD_MAX")
         if not in_hold and abs(lean_rad) > c.lean_max_rad:

@@ -19,8 +19,9 @@ from dataclasses import dataclass, replace
 from onboard.config import VehicleConfig
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
+from onboard.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
-from onboard.drivers.drive_types import DriveSnapshot
+from onboard.drivers.drive_types import DriveFault, DriveSnapshot
 from onboard.errors import CommandError, SpherePilotError
 from onboard.estimation import EstimatorHealth, PlanarEstimator
 from onboard.mavlink.vehicle_api import (
@@ -42,6 +43,7 @@ from onboard.protocols.odrive_can import AxisState, ControlMode, InputMode
 from onboard.rtk_events import RtkEvents
 from onboard.safety import (
     Action,
+    FailsafeEvent,
     Failsafes,
     VehicleHealth,
     check_speed_setpoint,
@@ -53,6 +55,7 @@ from onboard.sensor_inputs import SensorInputs
 log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
 GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
+_SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT  # a lost, not failed, drive
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
 
@@ -117,6 +120,9 @@ class Vehicle:
         self._telemetry_every = max(1, round(rate_hz / TELEMETRY_HZ))
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
+        self.snaps: list[DriveSnapshot] = []  # this tick's drive snapshots, in node order
+        self._drive_loss = DriveLossReaction()
+        self._late = LateFrameWarner()
         self.loop_healthy = True
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan}
         self._disarm_request: str | None = None
@@ -153,6 +159,7 @@ class Vehicle:
         self.estimator.predict(t_s, self._torque_nm)
         drives = self.devices.drives
         snaps = [drives.snapshot(n) for n in self.devices.nodes]  # once per tick, for all below
+        self.snaps = snaps
         self._read_sensors(t_s, snaps)
         estimate = self.estimator.estimate()
         health = self._health(snaps)
@@ -253,6 +260,7 @@ class Vehicle:
             tuple([s.found for s in snaps]), tuple([s.healthy for s in snaps]),
             tuple([s.axis_error or 0 for s in snaps]), est.ready, est.diverged,
             est.inconsistent, quality, self.loop_healthy,
+            tuple([bool(s.faults) and not s.faults & ~_SILENT for s in snaps]),
         )  # fmt: skip
 
     def _run_failsafes(self, health: VehicleHealth, speed: float, lean: float) -> None:
@@ -263,7 +271,11 @@ class Vehicle:
             self._statustext(4, "EKF: sensors disagree with the model (flight, soft ground?)")
         self._warned_inconsistent = health.estimator_inconsistent
         event = self.failsafes.evaluate(health, speed, lean, silence, self.mode is self.hold)
-        if event is None:
+        late = self._late.update(self._t_s, sum([s.late_frames for s in self.snaps]),
+                                 self.devices.drives.config.encoder_late_s)
+        if late is not None:
+            self._statustext(4, late)
+        if self._react_to_drive_loss(event, speed) or event is None:
             return
         if event.action is Action.DISARM:
             self._statustext(2, f"Failsafe: {event.reason}: disarming")
@@ -271,6 +283,24 @@ class Vehicle:
         else:
             self._statustext(3, f"Failsafe: {event.reason}: HOLD")
             self._switch(self.hold, self._t_s)
+
+    def _react_to_drive_loss(self, event: FailsafeEvent | None, speed: float) -> bool:
+        """A lost drive: brake in HOLD, then disarm (``onboard.drive_loss``); True if this
+        tick's event was handled here."""
+        lost = event.reason if event is not None and event.action is Action.BRAKE else None
+        verdict = self._drive_loss.update(self._t_s, lost, speed, self.failsafes.config)
+        if verdict is Verdict.BRAKE:
+            self._statustext(2, f"Failsafe: {lost}: braking in HOLD")
+            if self.mode is not self.hold:
+                self._switch(self.hold, self._t_s)
+        elif verdict is Verdict.DISARM:
+            braked_s = self._t_s - self._drive_loss.since_s
+            after = f" after {braked_s:.2f} s of braking" if braked_s > 0.0 else ""
+            self._statustext(2, f"Failsafe: {self._drive_loss.reason}{after}: disarming")
+            self._disarm()
+        elif verdict is Verdict.REGAINED:
+            self._statustext(4, "Drives back: staying in HOLD")
+        return lost is not None
 
     # --- state changes (call with the lock held) --------------------------------------------
     def _switch(self, mode: Mode, t_s: float) -> None:
@@ -283,6 +313,7 @@ class Vehicle:
 
     def _disarm(self) -> None:
         self.armed = False
+        self._drive_loss.reset()
         self._torque_nm = 0.0
         self._telemetry = replace(self._telemetry, armed=False, system_status=MAV_STATE_STANDBY)
         # IDLE cuts the motor; the tick sends 0 N m every period from now on. No extra torque

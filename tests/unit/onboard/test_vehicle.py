@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 
 from onboard.config import VehicleConfig
+from onboard.drivers.drive_types import DriveFault
 from onboard.estimation import EstimatorParams, PlanarEstimator
 from onboard.mavlink.vehicle_api import ACCEPTED, DENIED, FAILED
 from onboard.modes import Mission, SpeedSegment
@@ -24,12 +25,14 @@ class FakeDrives:
         self.commands: list[tuple[str, Any]] = []
         self.axis_state: Any = None
         self.heartbeats = 0
+        self.config = SimpleNamespace(encoder_late_s=0.01)
 
     def snapshot(self, node: int) -> SimpleNamespace:
+        faults = DriveFault.NONE if self.healthy else DriveFault.ENCODER_TIMEOUT
         return SimpleNamespace(encoder_frames=0, pos_rad=None, vel_rad_s=None, found=True,
                                healthy=self.healthy, axis_error=0, bus_voltage_v=24.0,
                                bus_current_a=0.5, axis_state=self.axis_state,
-                               heartbeat_frames=self.heartbeats)
+                               heartbeat_frames=self.heartbeats, faults=faults, late_frames=0)
 
     def set_input_torque(self, node: int, torque: float) -> bool:
         self.commands.append(("torque", torque))
@@ -71,7 +74,7 @@ def test_given_no_estimate_then_arming_fails_with_prearm_texts() -> None:
     assert not vehicle.armed
 
 
-def test_given_a_forced_arm_then_drive_timeout_disarms_and_idles_the_drive() -> None:
+def test_given_a_forced_arm_at_rest_then_a_lost_drive_disarms_and_idles_it() -> None:
     vehicle, drives, texts = make_vehicle()
     assert vehicle.arm(True, force=True).result == ACCEPTED
     assert ("state", 8) in drives.commands  # CLOSED_LOOP_CONTROL
@@ -79,7 +82,7 @@ def test_given_a_forced_arm_then_drive_timeout_disarms_and_idles_the_drive() -> 
     vehicle.tick(0.002)
     assert not vehicle.armed
     assert ("state", 1) in drives.commands  # IDLE
-    assert any("drive 0 timeout" in t for t in texts)
+    assert any(t.startswith("Failsafe: ") and t.endswith("disarming") for t in texts)
     assert drives.commands[-1] == ("torque", 0.0)
 
 
