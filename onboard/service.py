@@ -7,27 +7,31 @@ zero torque, drives to IDLE, stop the endpoint, close the log, save the paramete
 
 from __future__ import annotations
 
+import gc
+import json
 import logging
 import math
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TypeVar
 
 from onboard.clock import Clock, LockstepClock, WallClock, try_realtime_scheduling
 from onboard.config import VehicleConfig
 from onboard.control.params import controller_params
 from onboard.devices import DeviceConfig
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkReader, open_can_bus
+from onboard.drivers.io_poller import IoPoller
 from onboard.errors import ConfigError
 from onboard.estimation import PlanarEstimator
 from onboard.estimation.params import estimator_params, estimator_params_from_store
 from onboard.log import LogWriter
-from onboard.loop import LOOP_PARAMS, ControlLoop
+from onboard.loop import LOOP_PARAMS, ControlLoop, OverrunWindow
 from onboard.mavlink.endpoint import MavlinkEndpoint
 from onboard.mavlink.signing import SigningConfig, read_key_file
 from onboard.mavlink.signing_store import TimestampStore
@@ -44,6 +48,7 @@ LOG_COLUMNS = (
     ("d_m_s2", "m/s/s"), ("x_ref_m", "m"), ("v_ref_m_s", "m/s"), ("a_ref_m_s2", "m/s/s"),
     ("torque_nm", "N.m"), ("enc_pos_rad", "rad"), ("enc_vel_rad_s", "rad/s"),
     ("imu_pitch_rad", "rad"), ("armed", ""), ("mode", ""), ("compute_us", "us"),
+    ("mono_s", "s"), ("enc_age_us", "us"), ("enc_frames", ""), ("late_frames", ""),
 )
 DIAGNOSTIC_COLUMNS = ("S", "S1", "S2", "Sd1", "Sd2", "mu1", "mu2", "eta1", "eta2", "u_raw",
                       "sat", "s1", "s2", "eta", "v_ref", "phi_ref", "i")
@@ -53,8 +58,7 @@ LOCKSTEP_ANSWER_S = 0.25  # no frame of the period in this long: its frames were
 LOCKSTEP_LOST_S = 1.0  # no answer at all for this long (wall): the simulator is gone
 LOCKSTEP_MAX_OWED = 4  # late periods caught up at most (LOCKSTEP_LOST_S / LOCKSTEP_ANSWER_S)
 SAVE_DEBOUNCE_S = 0.5
-ENCODER_TIMEOUT_PERIODS = 3.5  # 3 periods without an estimate; the half keeps ages that are
-# exact multiples of the period off the comparison's edge (2 lost frames tripped it by rounding)
+_Device = TypeVar("_Device", CanDriveClient, ImuReader, RtkReader)
 
 
 class SimTime:
@@ -153,19 +157,29 @@ def run_service(options: ServiceOptions) -> int:
     time_fn = sim_time if lockstep else time.monotonic
     if config.realtime and not lockstep:
         log.info("scheduling: %s", try_realtime_scheduling())
+    poller = None
+    if not lockstep:
+        sys.setswitchinterval(store.get("LOOP_SWITCH_US") * 1e-6)
+        poller = IoPoller() if store.get("LOOP_IO_POLL") >= 1.0 else None
     bus = open_can_bus(devices.can.interface, devices.can.channel, devices.can.bitrate)
     opened: list[ImuReader | RtkReader] = []
-    drives = CanDriveClient(bus, DriveClientConfig.for_rate(devices.drives, rate_hz,
-                                                           ENCODER_TIMEOUT_PERIODS),
-                            time_fn=time_fn).start()
+    drives = _read_by(poller, CanDriveClient(bus, drive_config(store, devices.drives),
+                                             time_fn=time_fn))
     try:
         imu = rtk = None
         if devices.imu is not None:
-            imu = ImuReader.open(devices.imu.port, devices.imu.baud, time_fn=time_fn)
+            imu = _read_by(poller, ImuReader.open(
+                devices.imu.port, devices.imu.baud, time_fn=time_fn, start=False,
+                timeout_s=store.get("FS_IMU_TIMEOUT")))
             opened.append(imu)
         if devices.rtk is not None:
-            rtk = RtkReader.open(devices.rtk.port, devices.rtk.baud, time_fn=time_fn)
+            rtk = _read_by(poller, RtkReader.open(
+                devices.rtk.port, devices.rtk.baud, time_fn=time_fn, start=False,
+                timeout_s=store.get("FS_RTK_TIMEOUT")))
             opened.append(rtk)
+        if poller is not None:
+            log.info("I/O: the loop thread reads %d devices (selector); switch interval "
+                     "%.0f us", poller.sources, sys.getswitchinterval() * 1e6)
         estimator = PlanarEstimator(
             estimator_params_from_store(store, encoder_sign=config.mounting.encoder_sign)
         )
@@ -174,46 +188,73 @@ def run_service(options: ServiceOptions) -> int:
         endpoint = MavlinkEndpoint(vehicle, store, config.mavlink_urls, sysid=config.sysid,
                                    signing_key=signing, signing_store=signing_store)
         vehicle._statustext = endpoint.push_statustext
-        return _run(vehicle, endpoint, drives, config, lockstep, rate_hz, sim_time)
+        return _run(vehicle, endpoint, drives, config, lockstep, rate_hz, sim_time, poller)
     finally:
         for reader in opened:
             reader.close()
         drives.close()
         bus.shutdown()
+        if poller is not None:
+            poller.close()
         if saver is not None:
             saver.save()
 
 
+def drive_config(store: ParamStore, nodes: tuple[int, ...]) -> DriveClientConfig:
+    """The drive client's timeouts from the ``FS_*`` parameters (seconds of vehicle time)."""
+    return DriveClientConfig(nodes=nodes, encoder_timeout_s=store.get("FS_ENC_TIMEOUT"),
+                             heartbeat_timeout_s=store.get("FS_HB_TIMEOUT"),
+                             encoder_late_s=store.get("FS_ENC_LATE"))
+
+
+def _read_by(poller: IoPoller | None, device: _Device) -> _Device:
+    """The loop's poller reads ``device`` if it can; otherwise its own thread does."""
+    if poller is None or not poller.add(device):
+        device.start()
+    return device
+
+
 def _run(vehicle: Vehicle, endpoint: MavlinkEndpoint, drives: CanDriveClient,
-         config: VehicleConfig, lockstep: bool, rate_hz: float, sim_time: SimTime) -> int:
+         config: VehicleConfig, lockstep: bool, rate_hz: float, sim_time: SimTime,
+         poller: IoPoller | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.set())
     timer_holder: list[ControlLoop] = []
+    tick_start = [math.nan]
     writer = _open_log(config, vehicle, "wait" if lockstep else "drop",
-                       lambda: timer_holder[0].timer.last_compute_s if timer_holder else 0.0)
+                       lambda: timer_holder[0].timer.last_compute_s if timer_holder else 0.0,
+                       tick_start)
     clock: Clock
     if lockstep:
         wait_for_step = _lockstep_waiter(drives, vehicle.devices.nodes)
         clock = LockstepClock(rate_hz, wait_for_step, LOCKSTEP_ANSWER_S,
                               lost_after_s=LOCKSTEP_LOST_S)
     else:
-        clock = WallClock(rate_hz)
+        clock = WallClock(rate_hz, wait_until=poller.wait_until if poller else None)
     watchdog = None
     if not lockstep:
         watchdog = LoopWatchdog(0.2, lambda silence: _stall(vehicle, drives, silence))
     stats_every = max(1, round(STATS_EVERY_S * rate_hz))
     ticks = [0]
+    store = vehicle.params
+    window = OverrunWindow(store.get("LOOP_OVR_WIN"), int(store.get("LOOP_OVR_MAX")),
+                           1.0 / rate_hz)
 
     def tick(t_s: float) -> None:
+        tick_start[0] = time.monotonic()
         sim_time.now_s = t_s
+        if poller is not None:
+            poller.drain()
         vehicle.tick(t_s)
         if watchdog is not None:
             watchdog.kick(vehicle.armed)
         ticks[0] += 1
         if ticks[0] % stats_every == 0:
             s = loop.stats()
-            vehicle.loop_healthy = s.overruns == 0 or s.period_p99_us < 2e6 / rate_hz
+            window.window_s = store.get("LOOP_OVR_WIN")
+            window.max_overruns = int(store.get("LOOP_OVR_MAX"))
+            vehicle.loop_healthy = window.update(time.monotonic(), s.overruns, s.period_p99_us)
             vehicle.publish_loop_stats(s.period_p99_us, s.overruns, s.load_pct)
 
     loop = ControlLoop(clock, tick, on_clock_lost=lambda: _clock_lost(vehicle))
@@ -222,16 +263,29 @@ def _run(vehicle: Vehicle, endpoint: MavlinkEndpoint, drives: CanDriveClient,
     if watchdog is not None:
         watchdog.start()
     log.info("running at %g Hz on the %s clock", rate_hz, "lockstep" if lockstep else "wall")
+    _freeze_heap()
     try:
         loop.run(stop.is_set)
     finally:
         vehicle.shutdown()
+        log.info("loop stats %s", json.dumps(loop.run_stats()))
         if watchdog is not None:
             watchdog.stop()
         endpoint.stop()
         if writer is not None:
             writer.close()
     return 0
+
+
+def _freeze_heap() -> None:
+    """Collect once, then move every object alive now (modules, numpy, pymavlink's tables:
+    ~95,000 objects) out of the collector's reach. A full collection walks them all with the
+    interpreter lock held, whatever the switch interval: 50-150 ms on this machine, in any
+    thread, at an allocation nobody chose (measured: the 73-220 ms loop stalls of the
+    real-time runs). Later collections see only objects made while running."""
+    gc.collect()
+    gc.freeze()
+    log.info("heap frozen: %d objects out of the collector's reach", gc.get_freeze_count())
 
 
 def _lockstep_waiter(drives: CanDriveClient, nodes: tuple[int, ...]) -> Callable[[float], bool]:
@@ -274,9 +328,13 @@ def _open_log(
     vehicle: Vehicle,
     on_full: Literal["drop", "wait"],
     compute_s: Callable[[], float],
+    tick_start: list[float] | None = None,
 ) -> LogWriter | None:
     """The onboard log (one file per service run); ``compute_s`` gives the previous tick's
-    compute time."""
+    compute time, ``tick_start[0]`` this tick's start (``time.monotonic``, shared by every
+    process of the machine: the simulator's truth log has it too). ``enc_age_us``: drive 0's
+    newest encoder estimate's age at the tick; ``late_frames``: late encoder estimates of
+    every drive so far."""
     if config.log_dir is None:
         return None
     config.log_dir.mkdir(parents=True, exist_ok=True)
@@ -287,15 +345,24 @@ def _open_log(
 
     nans = (math.nan,) * len(DIAGNOSTIC_COLUMNS)
 
+    start = tick_start if tick_start is not None else [math.nan]
+
     def row(t_s: float, torque: float, reference: Reference, diag: dict[str, float]) -> None:
         est = vehicle.estimator.estimate()
         raw = vehicle.raw
+        snaps = vehicle.snaps
+        drive = snaps[0] if snaps else None
+        age_us = math.nan
+        if drive is not None and drive.encoder_rx_time_s is not None:
+            age_us = (drive.time_s - drive.encoder_rx_time_s) * 1e6
         writer.append([
             t_s, est.x_m, est.xd_m_s, est.phi_rad, est.phid_rad_s, est.d_m_s2,
             reference.x_m, reference.xd_m_s, reference.xdd_m_s2, torque,
             raw["enc_pos_rad"], raw["enc_vel_rad_s"], raw["imu_pitch_rad"],
             1.0 if vehicle.armed else 0.0, float(vehicle.mode.number),
-            compute_s() * 1e6,
+            compute_s() * 1e6, start[0], age_us,
+            float(drive.encoder_frames) if drive is not None else math.nan,
+            float(sum([d.late_frames for d in snaps])),
             *map(diag.get, DIAGNOSTIC_COLUMNS, nans),  # diag.get(name, nan), at C speed
         ])
 

@@ -26,7 +26,8 @@ Clocks (one thread, no GIL contention; the hub runs in its own process):
   freezes the world, so the drives' watchdogs act as on the robot (counted in ``free_runs``
   and ``free_steps``).
 
-``truth_log_path``: every step's true state (:data:`~sim_bridge.simulation.TRUTH_COLUMNS`) in
+``truth_log_path``: every step's true state (:data:`~sim_bridge.simulation.TRUTH_COLUMNS`, then
+``mono_s``: ``time.monotonic()`` at the step, the clock the onboard log's ``mono_s`` shares) in
 an onboard-format ``.splog`` (:mod:`onboard.log`), for tests that need the ground truth.
 """
 
@@ -125,7 +126,8 @@ class Bridge:
         c, s = self.config, self.config.sim
         if c.truth_log_path is not None:
             try:
-                self.truth = LogWriter(c.truth_log_path, TRUTH_COLUMNS, on_full="wait",
+                self.truth = LogWriter(c.truth_log_path, (*TRUTH_COLUMNS, ("mono_s", "s")),
+                                       on_full="wait",
                                        overwrite=True, meta={"rate_hz": s.rate_hz,
                                                              "seed": s.seed})
             except LogFormatError as exc:
@@ -314,7 +316,7 @@ class Bridge:
     def _step(self) -> None:
         out: StepOutput = self.sim.step()
         if self.truth is not None:
-            self.truth.append(self.sim.truth_row())
+            self.truth.append([*self.sim.truth_row(), time.monotonic()])
         assert self.imu_port is not None and self.rtk_port is not None
         for packet in out.imu:
             self.imu_port.write_message(packet)
