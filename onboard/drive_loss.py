@@ -79,7 +79,7 @@ class LateFrameWarner:
     def update(self, t_s: float, late_frames: int, late_s: float) -> str | None:
         if late_frames <= self._reported or t_s - self._at < self.every_s:
             return None
-        text = (f"CAN: {late_frames - self._reported} encoder frames late (> "
-                f"{late_s * 1e3:.0f} ms), {late_frames} in all")
+        text = (f"CAN: {late_frames - self._reported} encoder frames late "
+                f">{late_s * 1e3:.0f}ms ({late_frames} total)")  # <= 50 characters
         self._reported, self._at = late_frames, t_s
         return text

@@ -58,6 +58,7 @@ GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TY
 _SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT  # a lost, not failed, drive
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
+ARM_HEARTBEATS = 3  # heartbeats after an arm within which drive 0 must be in closed loop
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,6 +128,9 @@ class Vehicle:
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan}
         self._disarm_request: str | None = None
         self._idle_heartbeat = -1  # drive 0 heartbeat count at the last IDLE re-sent
+        self._arm_heartbeat = 0  # drive 0 heartbeat count at the arm (and at the last re-send)
+        self._closed_loop_seen = False  # drive 0 reported CLOSED_LOOP_CONTROL since the arm
+        self._arm_retries = 0
         self._warned_inconsistent = False
         self.log_row: Callable[[float, float, Reference, dict[str, float]], None] | None = None
 
@@ -275,7 +279,12 @@ class Vehicle:
                                  self.devices.drives.config.encoder_late_s)
         if late is not None:
             self._statustext(4, late)
-        if self._react_to_drive_loss(event, speed) or event is None:
+        if self._react_to_drive_loss(event, speed):
+            return
+        left = self._drive_left_closed_loop()
+        if left is not None:
+            event = FailsafeEvent(Action.DISARM, left)
+        if event is None:
             return
         if event.action is Action.DISARM:
             self._statustext(2, f"Failsafe: {event.reason}: disarming")
@@ -295,12 +304,43 @@ class Vehicle:
                 self._switch(self.hold, self._t_s)
         elif verdict is Verdict.DISARM:
             braked_s = self._t_s - self._drive_loss.since_s
-            after = f" after {braked_s:.2f} s of braking" if braked_s > 0.0 else ""
+            after = f", braked {braked_s:.2f} s" if braked_s > 0.0 else ""
             self._statustext(2, f"Failsafe: {self._drive_loss.reason}{after}: disarming")
             self._disarm()
         elif verdict is Verdict.REGAINED:
             self._statustext(4, "Drives back: staying in HOLD")
         return lost is not None
+
+    def _drive_left_closed_loop(self) -> str | None:
+        """Why drive 0 does not drive although armed (its heartbeat says so), or None. In the
+        first ``ARM_HEARTBEATS`` heartbeats after the arm a lost Set_Axis_State is sent again
+        once per heartbeat; a drive that was in closed loop and left it (rebooted, idled
+        itself) cannot brake: nothing better than a disarm exists."""
+        nodes = self.devices.nodes
+        if LONG_AXIS_NODE not in nodes or not self.snaps:
+            return None
+        drive = self.snaps[nodes.index(LONG_AXIS_NODE)]
+        state = drive.axis_state
+        if state is None or state == AxisState.CLOSED_LOOP_CONTROL:
+            self._closed_loop_seen = self._closed_loop_seen or state is not None
+            return None
+        heard = drive.heartbeat_frames - self._arm_heartbeat
+        if heard <= 0:
+            return None  # no heartbeat since the arm (or the last re-send) yet
+        try:
+            name = AxisState(state).name
+        except ValueError:
+            name = str(state)
+        if self._closed_loop_seen:
+            log.warning("drive 0 left closed loop while armed: %s", name)
+            return "drive 0 out of closed loop"  # STATUSTEXT: 50 characters at most
+        if self._arm_retries >= ARM_HEARTBEATS:
+            log.warning("drive 0 did not enter closed loop after the arm: %s", name)
+            return "drive 0 not in closed loop"
+        self._arm_retries += 1
+        self._arm_heartbeat = drive.heartbeat_frames
+        self.devices.drives.set_axis_state(LONG_AXIS_NODE, AxisState.CLOSED_LOOP_CONTROL)
+        return None
 
     # --- state changes (call with the lock held) --------------------------------------------
     def _switch(self, mode: Mode, t_s: float) -> None:
@@ -341,6 +381,9 @@ class Vehicle:
                 LONG_AXIS_NODE, ControlMode.TORQUE_CONTROL, InputMode.PASSTHROUGH
             )
             drives.set_axis_state(LONG_AXIS_NODE, AxisState.CLOSED_LOOP_CONTROL)
+            if LONG_AXIS_NODE in self.devices.nodes:
+                self._arm_heartbeat = drives.snapshot(LONG_AXIS_NODE).heartbeat_frames
+            self._closed_loop_seen, self._arm_retries = False, 0
             self.controller.reset()
             self.armed = True
             self._switch(self.mode, self._t_s)

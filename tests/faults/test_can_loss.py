@@ -2,10 +2,11 @@
 
 "Tracking" is the speed from 5 s after the command (after F-AIHSMC's catch-up overshoot,
 1.24 m/s at 1 s and 1.04-1.12 m/s at 3 s from run to run without loss) to 10 s within
-0.1 m/s of the setpoint and on average within 0.05. At 10 %
-three encoder estimates of one drive in a row are lost about once a second (p = 1e-3 per
-period and drive), which is the drive timeout (3 periods): the vehicle disarms ONCE with
-"Failsafe: drive N timeout", the drive goes IDLE and nothing re-arms by itself.
+0.1 m/s of the setpoint and on average within 0.05. At 10 % three encoder estimates of one
+drive in a row are lost about once a second (p = 1e-3 per period and drive): the old
+3-period drive timeout disarmed within a second. The timeout is now time-based
+(``FS_ENC_TIMEOUT``, 100 ms = 50 frames in a row, p = 1e-50): the vehicle keeps driving, the
+gaps are counted as late frames (over ``FS_ENC_LATE``) and warned about.
 """
 
 from __future__ import annotations
@@ -19,8 +20,6 @@ SPEED_TOL_M_S = 0.1
 SETTLE_S = 5.0
 END_S = 10.0
 MEAN_TOL_M_S = 0.05
-PERIOD_S = 1.0 / 500.0
-IDLE = 1.0  # ODrive AxisState.IDLE
 
 
 def dropped(out: Any) -> str:
@@ -46,32 +45,23 @@ def test_given_1_percent_frame_loss_then_the_speed_is_still_tracked(rig: Any) ->
     assert out.onboard_rc == 0
 
 
-def test_given_10_percent_frame_loss_then_it_tracks_or_disarms_once_with_a_reason(
+def test_given_10_percent_frame_loss_then_it_keeps_tracking_with_late_frames_counted(
     rig: Any
 ) -> None:
     r = rig("--can-drop-rate", "0.1", "--seed", "3")
     r.drive(SPEED_M_S)
-
-    def disarmed(seen: Any) -> bool:
-        return any(not armed for _t, armed, _m in seen.heartbeats[-3:])
-
-    seen = r.watch(END_S, stop=disarmed)
-    r.watch(seen.t_s + 1.0)  # nothing re-arms
+    r.watch(END_S)
     out = r.finish()
     changes = out.armed_changes()
-    print(f"10 %: {dropped(out)}; armed/disarmed at {changes}; "
-          f"texts {[text for _t, text in out.seen.texts]}")
+    speed = out.truth_window("xd_m_s", out.settled_at(SETTLE_S), END_S)
+    late = int(out.log["late_frames"][-1])
+    print(f"10 %: {dropped(out)}; armed/disarmed at {changes}; late frames {late}; speed "
+          f"{speed.min():.3f}..{speed.max():.3f} m/s; texts "
+          f"{[text for _t, text in out.seen.texts]}")
     core = out.summary["core"]
     assert 0.07 < core["tx_dropped"] / (core["tx_frames"] + core["tx_dropped"]) < 0.13
-    assert changes[0][1]  # it armed
-    if len(changes) == 1:  # kept going: it must still track
-        speed = out.truth_window("xd_m_s", out.settled_at(SETTLE_S), END_S)
-        assert np.abs(speed - SPEED_M_S).max() < SPEED_TOL_M_S
-    else:
-        assert len(changes) == 2, changes  # one disarm, no storm
-        assert out.seen.text("Failsafe: drive") is not None, out.seen.texts
-        disarm_s = changes[1][0]
-        after = out.truth["t_s"] > disarm_s + 4 * PERIOD_S  # zero torque is sent every tick
-        assert (out.truth["drive_torque_nm"][after] == 0.0).all()
-        assert out.truth["axis_state"][-1] == IDLE
+    assert changes == [(out.armed_at(), True)], out.seen.texts  # no disarm
+    assert out.seen.text("Failsafe") is None
+    assert np.abs(speed - SPEED_M_S).max() < SPEED_TOL_M_S
+    assert abs(speed.mean() - SPEED_M_S) < MEAN_TOL_M_S
     assert out.onboard_rc == 0

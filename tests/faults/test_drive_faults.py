@@ -12,10 +12,11 @@ from typing import Any
 
 import numpy as np
 
+SET_MODE, GUIDED = 176, 15.0  # MAV_CMD_DO_SET_MODE, Rover GUIDED
 SPEED_M_S = 1.0
 FAULT_S = 3.5
 PERIOD_S = 1.0 / 500.0
-ENCODER_TIMEOUT_S = 3.5 * PERIOD_S  # onboard.service.ENCODER_TIMEOUT_PERIODS
+ENCODER_TIMEOUT_S = 0.1  # FS_ENC_TIMEOUT
 WATCHDOG_S = 0.1  # the emulated drive's axis.config.watchdog_timeout
 IDLE, CLOSED_LOOP = 1.0, 8.0  # ODrive AxisState
 
@@ -27,40 +28,40 @@ def assert_stopped_after(out: Any, t_s: float, until_s: float = np.inf) -> None:
     assert np.abs(out.truth["motor_torque_nm"][(t >= t_s + 0.01) & (t < until_s)]).max() < 1e-3
 
 
-def test_given_encoder_estimates_that_stop_then_a_reboot_then_each_disarms_with_a_reason(
+def test_given_encoder_estimates_that_stop_then_a_reboot_then_brake_ride_through_and_disarm(
     rig: Any
 ) -> None:
+    """Encoder estimates silent for 0.5 s: the drive is lost after FS_ENC_TIMEOUT, the vehicle
+    brakes in HOLD and rides the silence through armed (the drive comes back within the
+    braking, healthy FS_DRV_RECOVER later). A reboot: lost, braking, then the drive is back
+    IDLE (out of closed loop): nothing better than a disarm."""
     silent_s, reboot_s = 3.5, 6.0
     r = rig("--encoder-dropout", f"0@{silent_s}:{silent_s + 0.5}", "--drive-reset",
             f"0@{reboot_s}")
     r.drive(SPEED_M_S)
-    rearms = []
-    for back_s in (silent_s + 1.0, reboot_s + 0.5):  # the drive answers again: re-arm, drive
-        r.watch(back_s)
-        rearms.append(r.command(400, 1.0))
-        r.speed(SPEED_M_S)
+    r.watch(silent_s + 1.5)
+    assert r.command(SET_MODE, 1.0, GUIDED) == 0
+    r.speed(SPEED_M_S)
     r.watch(reboot_s + 1.0)
     out = r.finish()
     tr = out.truth
-    encoder_s = out.disarmed_after(silent_s - 1.0)
-    idle_s = float(tr["t_s"][np.argmax((tr["t_s"] >= silent_s) & (tr["axis_state"] == IDLE))])
-    rebooted_s = out.disarmed_after(silent_s + 1.0)
+    rebooted_s = out.disarmed_after(silent_s - 1.0)
     texts = [text for _t, text in out.seen.texts]
-    print(f"encoder silent from {silent_s} s: disarmed at {encoder_s} s, drive IDLE at "
-          f"{idle_s} s (last estimate {silent_s - PERIOD_S} s, timeout "
-          f"{ENCODER_TIMEOUT_S * 1e3:.0f} ms); reboot at {reboot_s} s: disarmed at {rebooted_s}"
-          f" s; re-arm results {rearms}; texts {texts}")
+    lost_s = [t for t, text in out.seen.texts if text == "Failsafe: drive 0 lost: braking in HOLD"]
+    print(f"encoder silent {silent_s}-{silent_s + 0.5} s: braking texts at {lost_s}; reboot at "
+          f"{reboot_s} s: disarmed at {rebooted_s} s; texts {texts}")
     assert out.summary["core"]["encoder_silenced"] > 0
     assert out.summary["core"]["resets_done"] == 1
-    assert texts.count("Failsafe: drive 0 timeout: disarming") == 2
-    assert encoder_s is not None and rebooted_s is not None
-    assert silent_s < encoder_s <= silent_s - PERIOD_S + ENCODER_TIMEOUT_S + 2 * PERIOD_S
-    assert idle_s <= encoder_s + 2 * PERIOD_S  # the onboard's Set_Axis_State(IDLE) arrived
-    assert reboot_s <= rebooted_s <= reboot_s + ENCODER_TIMEOUT_S + PERIOD_S
+    assert len(lost_s) == 2 and "Drives back: staying in HOLD" in texts
+    assert "Failsafe: drive 0 out of closed loop: disarming" in texts
+    assert rebooted_s is not None
+    assert reboot_s + ENCODER_TIMEOUT_S <= rebooted_s <= reboot_s + 0.3 + 0.2 + PERIOD_S
     changes = out.armed_changes()
-    assert rearms == [0, 0] and [armed for _t, armed in changes] == [True, False] * 2 + [True]
-    assert_stopped_after(out, encoder_s + PERIOD_S, until_s=changes[2][0])
-    assert_stopped_after(out, reboot_s, until_s=changes[4][0])
+    assert [armed for _t, armed in changes] == [True, False]  # rode the silence through
+    braking = (tr["t_s"] > silent_s + ENCODER_TIMEOUT_S) & (tr["t_s"] < silent_s + 0.5)
+    assert np.abs(tr["drive_torque_nm"][braking]).max() > 0.0  # a controlled brake, not 0 N m
+    assert_stopped_after(out, rebooted_s + 2 * PERIOD_S)
+    assert tr["axis_state"][-1] == IDLE
 
 
 def test_given_the_onboard_process_killed_then_the_drive_watchdog_stops_the_motor(

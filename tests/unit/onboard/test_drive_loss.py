@@ -68,7 +68,7 @@ def test_given_late_frames_then_one_warning_per_interval() -> None:
     w = LateFrameWarner(every_s=10.0)
     assert w.update(0.0, 0, 0.01) is None
     text = w.update(1.0, 3, 0.01)
-    assert text is not None and "3 encoder frames late (> 10 ms)" in text
+    assert text == "CAN: 3 encoder frames late >10ms (3 total)"
     assert w.update(2.0, 5, 0.01) is None
     assert w.update(11.5, 5, 0.01) is not None
 

@@ -157,3 +157,33 @@ def test_given_a_disarmed_vehicle_whose_drive_stays_armed_then_idle_is_sent_agai
     drives.axis_state, drives.heartbeats = 1, 7
     vehicle.tick(0.006)
     assert drives.commands.count(("state", 1)) == 2
+
+
+def test_given_an_armed_drive_that_leaves_closed_loop_then_the_vehicle_disarms() -> None:
+    vehicle, drives, texts = make_vehicle()
+    vehicle.failsafes.evaluate = lambda *args: None  # type: ignore[method-assign]
+    drives.axis_state = 8
+    vehicle.arm(True, force=True)
+    drives.heartbeats = 1
+    vehicle.tick(0.002)
+    assert vehicle.armed
+    drives.axis_state, drives.heartbeats = 1, 2  # IDLE: it rebooted or idled itself
+    vehicle.tick(0.004)
+    assert not vehicle.armed
+    assert "Failsafe: drive 0 out of closed loop: disarming" in texts
+
+
+def test_given_a_lost_closed_loop_request_then_it_is_sent_again_then_disarm() -> None:
+    vehicle, drives, texts = make_vehicle()
+    vehicle.failsafes.evaluate = lambda *args: None  # type: ignore[method-assign]
+    drives.axis_state = 1
+    vehicle.arm(True, force=True)
+    for beat in range(1, 4):  # each heartbeat still IDLE: the request is sent again
+        drives.heartbeats = beat
+        vehicle.tick(0.002 * beat)
+        assert vehicle.armed
+    assert drives.commands.count(("state", 8)) == 4
+    drives.heartbeats = 4
+    vehicle.tick(0.01)
+    assert not vehicle.armed
+    assert "Failsafe: drive 0 not in closed loop: disarming" in texts
