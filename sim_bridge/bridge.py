@@ -13,7 +13,10 @@ Clocks (one thread, no GIL contention; the hub runs in its own process):
 
 - ``realtime``: one plant step per ``1 / rate_hz`` of wall time divided by ``speedup``
   (deadlines from one anchor: no drift), holding the last torque command; frames received
-  between deadlines act at once. If the loop falls 0.1 s behind it re-anchors (counted).
+  between deadlines act at once. A loop behind its deadlines catches up (taking the frames
+  waiting between steps); only past ``REALTIME_MAX_LAG_S`` behind does it re-anchor (counted):
+  a re-anchor pauses the simulated world against the wall clock, which hardware never does
+  (the RTK's UTC stamps then jump against the host's clock: 0.6 m position resets at 3 m/s).
 - ``lockstep``: one step per Set_Input_Torque for node 0 (node-1 commands are handled but do
   not advance time). A step writes the period's IMU/RTK bytes to the ptys BEFORE it sends the
   encoder frames of nodes 0 and 1, so a client woken by node 0's encoder finds them queued.
@@ -34,6 +37,7 @@ an onboard-format ``.splog`` (:mod:`onboard.log`), for tests that need the groun
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import logging
 import os
@@ -57,6 +61,7 @@ LOG = logging.getLogger(__name__)
 IMU_BAUD = 921_600
 RTK_BAUD = 115_200
 MAX_LAG_S = 0.1
+REALTIME_MAX_LAG_S = 0.5
 INPUT_POLL_STEPS = 20  # read what readers wrote to the ptys every this many steps
 Clock = Literal["lockstep", "realtime"]
 
@@ -199,6 +204,10 @@ class Bridge:
         """Serve until :meth:`request_stop`, the duration, or a lost hub (BridgeError)."""
         if self.bus is None:
             raise BridgeError("start() the bridge before run()")
+        # A full collection walks ~120,000 objects (numpy, numba, the plant) with the lock
+        # held: ~110 ms here, a stalled world on the wall clock. Freeze what exists now.
+        gc.collect()
+        gc.freeze()
         self._wall_start = time.monotonic()
         try:
             if self.config.clock == "realtime":
@@ -223,7 +232,7 @@ class Bridge:
             self._step()
             steps += 1
             now = time.monotonic()
-            if now - deadline > MAX_LAG_S:
+            if now - deadline > REALTIME_MAX_LAG_S:
                 self.overruns += 1
                 if now - self._warned_at > 5.0:
                     self._warned_at = now
@@ -233,15 +242,18 @@ class Bridge:
                 anchor, steps = now, 0
 
     def _serve_until(self, deadline: float) -> None:
+        """Handle frames until ``deadline``; a deadline already past still takes the frames
+        waiting now (a late loop catching up must not starve the drives' watchdogs: hardware
+        hears every frame when it comes)."""
         bus = self.bus
         assert bus is not None
         while not self._stop:
             left = deadline - time.monotonic()
-            if left <= 0.0:
-                return
-            msg = bus.recv(left)
+            msg = bus.recv(max(0.0, left))
             if msg is not None:
                 self._receive(msg)
+            elif left <= 0.0:
+                return
 
     def _run_lockstep(self) -> None:
         bus = self.bus
