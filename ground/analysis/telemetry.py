@@ -165,8 +165,9 @@ def reference_x(log: TelemetryLog, start: Start, t_dst: np.ndarray,
 
 def mission_end(log: TelemetryLog, start: Start, speed: float) -> float | None:
     """When the mission stopped: the first HEARTBEAT that is not AUTO-armed, or earlier, the
-    instant the reference stopped advancing at the speed (a disarm or failsafe shows there
-    at once, a heartbeat only up to a period later); None if it never stopped."""
+    instant the reference stopped advancing at the speed for two samples in a row (a disarm
+    or failsafe shows there at once, a heartbeat only up to a period later; a single jump back
+    is a position reset); None if it never stopped."""
     ends = [b.t_s for b in log.heartbeats if b.epoch == start.epoch and b.t_s > start.boot_s
             and not (b.custom_mode == AUTO_MODE and b.armed)][:1]
     if "x_ref_m" in log.named:
@@ -174,7 +175,11 @@ def mission_end(log: TelemetryLog, start: Start, speed: float) -> float | None:
         t, x = np.concatenate(([start.boot_s], t[t > start.boot_s])), \
             np.concatenate(([start.x_m], x[t > start.boot_s]))
         step, full = np.diff(x), speed * np.diff(t)
-        slow = np.flatnonzero(step < START_SPEED_FRACTION * full)
+        stalled = step < START_SPEED_FRACTION * full
+        # one slow step between advancing ones is the reference moved by an RTK position
+        # reset (the mode follows the estimate), not a stop: a stop stays stopped
+        stalled[:-1] &= stalled[1:]
+        slow = np.flatnonzero(stalled)
         if slow.size:
             i = int(slow[0])  # stalled here; it may have stopped inside the interval before
             i -= 1 if i > 0 and step[i - 1] < (1.0 - 1e-3) * full[i - 1] else 0

@@ -61,12 +61,15 @@ def truth(s: np.ndarray) -> Trace:
 
 
 def simulate_tlog(path: Path, *, named: bool = True, disarm_s: float | None = None,
-                  reboot: bool = False, duration_s: float = 20.0) -> Path:
+                  reboot: bool = False, duration_s: float = 20.0,
+                  reset: tuple[float, float] | None = None) -> Path:
     """A vehicle's telemetry (sysid 1) plus our own traffic: HEARTBEAT 1 Hz, LOCAL_POSITION_NED
     and ATTITUDE 50 Hz, NAMED_VALUE_FLOAT 10 Hz, HOLD until T0_S, AUTO for ``duration_s``.
 
     ``disarm_s``: a failsafe disarms the robot that long after the start; as the real vehicle
-    does, the mode stays AUTO, the reference freezes, v_ref keeps its value, the torque is 0."""
+    does, the mode stays AUTO, the reference freezes, v_ref keeps its value, the torque is 0.
+    ``reset`` (at_s, dx_m): an RTK position reset moves the estimate and the reference by
+    dx_m at at_s after the start."""
     veh = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     us = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     other = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
@@ -91,6 +94,8 @@ def simulate_tlog(path: Path, *, named: bool = True, disarm_s: float | None = No
             mode = 10 if T0_S <= t < auto_end else 4
             x = X_START_M + (SPEED * s - float(error_m(np.array(s)))) if moving else X_START_M
             ref = X_START_M + SPEED * min(s, disarm_at - T0_S) if moving else X_START_M
+            if reset is not None and moving and s >= reset[0]:
+                x, ref = x + reset[1], ref + reset[1]
             armed = t < disarm_at
             if k % 500 == 250:
                 base = (128 if armed else 0) | 1 | (8 if mode == 10 else 0)  # custom, guided
@@ -179,6 +184,13 @@ def test_a_run_disarmed_early_ends_where_its_reference_froze_and_is_not_converge
     assert run.trace.t_s[-1] <= 8.03 + 0.01
     report = telemetry_indicators(run)
     assert report["converged"] is False and report["telemetry"]["complete"] is False
+
+
+def test_a_position_reset_backwards_in_auto_is_not_the_end_of_the_run(tmp_path):
+    # given an RTK reset moving the estimate and the mode's reference back 1.5 m at 17 s
+    run = load_run(simulate_tlog(tmp_path / "reset.tlog", reset=(17.0, -1.5)), 1)
+    # then the run goes on to its end (issue 21: real-time runs "ended" at the reset)
+    assert run.complete and run.left_auto_s == pytest.approx(20.0, abs=0.6)
 
 
 def test_a_torn_tlog_is_still_analysed(tmp_path, tlog):
