@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test soak bench lint venv clean mavproxy-check results
+.PHONY: demo test soak bench lint venv clean mavproxy-check results realtime-check
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,14 @@ soak: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.run
+
+# The three paper experiments x four controllers through the whole stack on the wall clock
+# (serve --realtime + onboard run + gcs run, truth log), then again beside a CPU hog of one
+# core (~15 min; bench/realtime_check.py, reports in bench/realtime-*.json).
+realtime-check: $(STAMP)
+	$(BIN)/python -m bench.realtime_check --json bench/realtime-quiet.json; q=$$?; \
+	$(BIN)/python -m bench.realtime_check --hog --json bench/realtime-hog.json; h=$$?; \
+	test $$q -eq 0 -a $$h -eq 0
 
 # docs/results.md and docs/figures/: compare, ablate and robustness on the desk (~5 min on 2 free
 # cores; uses docs/gains/<controller>.toml where present).

@@ -38,7 +38,7 @@ CONTROLLERS = ("fai-hsmc", "ahsmc", "hsmc", "pid")
 EXPERIMENTS = (1, 2, 3)
 START_TIMEOUT_S = 30.0
 RUN_TIMEOUT_S = 180.0
-HARDWARE_SCHED = ("nice", "-n", "-15")  # the simulator (and its hub) stand in for hardware
+HARDWARE_SCHED = ("nice", "-n", "-15")  # the simulator and its hub: the hardware they stand in for
 HOG_MAX_S = 3600.0  # the hog ends by itself after this long even if nobody kills it
 HOG_CODE = ("import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:\n"
             "    pass\n")
@@ -83,10 +83,11 @@ def _free_udp_port() -> int:
 def fly(workdir: Path, exp: int, controller: str, seed: int, course: str = "paper",
         sim_args: tuple[str, ...] = (), sched: str = "robot",
         clock: str = "realtime") -> dict[str, Any]:
-    """One real-time run; returns its row of the report. ``sched`` "robot": the onboard
-    service as deployed (``[loop] realtime = true``: SCHED_FIFO 50, locked memory) and the
-    simulator, which stands in for the drives and sensors, under SCHED_FIFO 40 (hardware
-    does not wait for a CPU); "normal": everything on the default scheduler."""
+    """One run; returns its row of the report. ``sched`` "robot": the onboard service as
+    deployed (``[loop] realtime = true``: SCHED_FIFO 50, locked memory) and the simulator,
+    which stands in for the drives and sensors, at nice -15 (hardware does not wait for a
+    CPU; SCHED_FIFO for it too starved loopback delivery: 85-170 ms onboard stalls);
+    "normal": everything on the default scheduler, as in issue 21's runs."""
     workdir.mkdir(parents=True, exist_ok=True)
     robot = sched == "robot"
     config = workdir / "onboard.toml"
@@ -136,7 +137,8 @@ def fly(workdir: Path, exp: int, controller: str, seed: int, course: str = "pape
             with contextlib.suppress(ProcessLookupError):
                 os.kill(hub_pid, signal.SIGKILL)
     row["wall_s"] = round(time.monotonic() - began, 1)
-    row.update(_onboard_figures(workdir / "logs", truth, workdir / "onboard.stderr"))
+    row.update(_onboard_figures(workdir / "logs", truth, workdir / "onboard.stderr",
+                                "mono_s" if clock == "realtime" else "t_s"))
     return row
 
 
@@ -162,7 +164,8 @@ def _gcs_outcome(gcs: subprocess.CompletedProcess[bytes]) -> dict[str, Any]:
     }
 
 
-def _onboard_figures(log_dir: Path, truth_path: Path, stderr: Path) -> dict[str, Any]:
+def _onboard_figures(log_dir: Path, truth_path: Path, stderr: Path,
+                     clock_column: str = "mono_s") -> dict[str, Any]:
     logs = sorted(log_dir.glob("*.splog"))
     out: dict[str, Any] = {"late_frames": None, "encoder_frames": None, "period_p99_us": None,
                            "period_max_us": None, "error": None}
@@ -186,8 +189,8 @@ def _onboard_figures(log_dir: Path, truth_path: Path, stderr: Path) -> dict[str,
             out["period_max_us"] = stats.get("period_max_us", round(float(periods.max()), 1))
         with contextlib.suppress(Exception):
             truth = LogReader(truth_path).read()
-            if "mono_s" in truth:
-                out["error"] = estimate_error(log, truth)
+            if clock_column in truth:
+                out["error"] = estimate_error(log, truth, clock_column)
     return out
 
 
@@ -201,16 +204,18 @@ def _loop_stats(stderr: Path) -> dict[str, Any]:
     return {}
 
 
-def estimate_error(log: dict[str, np.ndarray], truth: dict[str, np.ndarray]) -> dict[str, Any]:
+def estimate_error(log: dict[str, np.ndarray], truth: dict[str, np.ndarray],
+                   clock_column: str = "mono_s") -> dict[str, Any]:
     """RMS and max of the onboard estimate minus the truth while armed, the truth taken at the
-    ticks' wall times (both logs stamp ``time.monotonic``, one clock for every process)."""
+    ticks' times: wall times in real time (both logs stamp ``time.monotonic``, one clock for
+    every process), vehicle time ``t_s`` in lockstep (the simulator's time)."""
     armed = log["armed"] > 0.5
-    t = log["mono_s"][armed]
+    t = log[clock_column][armed]
     if t.size == 0:
         return {}
     errors = {}
     for name in ("x_m", "xd_m_s", "phi_rad"):
-        err = log[name][armed] - np.interp(t, truth["mono_s"], truth[name])
+        err = log[name][armed] - np.interp(t, truth[clock_column], truth[name])
         err = err[np.isfinite(err)]
         errors[name] = {"rms": round(float(np.sqrt(np.mean(err ** 2))), 4),
                         "max": round(float(np.max(np.abs(err))), 4)} if err.size else None
@@ -235,6 +240,25 @@ def check(runs: list[tuple[int, str]], hog: bool, seed0: int = 1,
     done = sum(r["ok"] for r in rows)
     return {"hog": hog, "sched": sched, "runs": rows, "ok": done, "total": len(rows),
             "cpus": os.cpu_count(), "load_1min_end": round(os.getloadavg()[0], 2)}
+
+
+BENCH_RUNS = ((1, "fai-hsmc"), (2, "hsmc"))
+
+
+def bench() -> dict[str, Any]:
+    """``make bench``'s real-time full stack: two paper runs as :func:`check` flies them (the
+    readers active in the loop thread); runs completed, late frames per 1000 encoder frames,
+    the onboard loop's period p99 (onboard log, whole run) and max (the loop's own timer)."""
+    report = check(list(BENCH_RUNS), hog=False)
+    rows = report["runs"]
+    frames = sum(r.get("encoder_frames") or 0 for r in rows)
+    late = sum(r.get("late_frames") or 0 for r in rows)
+    p99 = [r["period_p99_us"] for r in rows if r.get("period_p99_us") is not None]
+    pmax = [r["period_max_us"] for r in rows if r.get("period_max_us") is not None]
+    return {"realtime_runs_completed": f"{report['ok']}/{report['total']}",
+            "realtime_late_per_1000": round(1000.0 * late / frames, 2) if frames else None,
+            "realtime_period_p99_us": max(p99) if p99 else None,
+            "realtime_period_max_us": max(pmax) if pmax else None}
 
 
 def _line(row: dict[str, Any]) -> str:

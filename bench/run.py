@@ -23,7 +23,16 @@ from typing import Any
 
 import numpy as np
 
-from bench import lockstep_bench, loop_bench, mavlink_bench, stack_bench, tick_bench, vcan_bench
+from bench import (
+    gil_bench,
+    lockstep_bench,
+    loop_bench,
+    mavlink_bench,
+    realtime_check,
+    stack_bench,
+    tick_bench,
+    vcan_bench,
+)
 from onboard.control.registry import CONTROLLER_NAMES, make_controller
 from onboard.msgs import PlanarState, Reference
 from sim_bridge.desk import DeskSetup, run_experiment
@@ -169,6 +178,26 @@ register("stack", {
                                  "while the simulator and hub processes run on 2 cores",
     "stack_tick_compute_us_p99": "us, as stack_tick_compute_us_p50, 99th percentile",
 }, _stack)
+register("realtime_stack", {
+    "realtime_runs_completed": "completed without a disarm / flown: serve --realtime + onboard "
+                               "run (as deployed) + spherepilot-gcs run, experiment 1 "
+                               "F-AIHSMC and experiment 2 HSMC (bench/realtime_check.py)",
+    "realtime_late_per_1000": "encoder frames arriving over FS_ENC_LATE (10 ms) after the "
+                              "previous one, per 1000, both runs",
+    "realtime_period_p99_us": "us, the onboard loop's period p99 over the whole run (onboard "
+                              "log mono_s), readers active in the loop thread; worse run",
+    "realtime_period_max_us": "us, the longest period of the onboard loop (its own timer); "
+                              "worse run",
+}, realtime_check.bench)
+register("reader_delay_ms", "ms from a child process's send to the stamp in this process, 500 "
+         "Hz loop with a 0.6 ms Python tick and a thread working 1 ms at 20 Hz, SCHED_FIFO when "
+         "granted (bench/gil_bench.py): thread = a reader thread (interpreter lock), poll = the "
+         "loop reads in its wait; p50/p99/max per variant and switch interval",
+         lambda: {f"{r['variant']}_{r['switch_us']}us": {k: r[k] for k in
+                                                        ("delay_ms_p50", "delay_ms_p99",
+                                                         "delay_ms_max")}
+                  for r in (gil_bench.measure(v, s) for v, s in
+                            (("thread", 0.005), ("thread", 0.001), ("poll", 0.001)))})
 register("serve_lockstep_x_realtime", "simulated s per wall s of serve --lockstep driven by a "
          "client that only sends torque and waits for the encoder frame (no onboard work)",
          _serve_alone)
