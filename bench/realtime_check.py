@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
 import os
 import select
@@ -38,7 +39,7 @@ CONTROLLERS = ("fai-hsmc", "ahsmc", "hsmc", "pid")
 EXPERIMENTS = (1, 2, 3)
 START_TIMEOUT_S = 30.0
 RUN_TIMEOUT_S = 180.0
-HARDWARE_SCHED = ("nice", "-n", "-15")  # the simulator and its hub: the hardware they stand in for
+HARDWARE_SCHED = ("chrt", "--fifo", "60")  # the simulator and its hub: hardware, above the host
 HOG_MAX_S = 3600.0  # the hog ends by itself after this long even if nobody kills it
 HOG_CODE = ("import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:\n"
             "    pass\n")
@@ -72,6 +73,21 @@ def cpu_hog(seconds: float = HOG_MAX_S) -> Iterator[subprocess.Popen[bytes]]:
         proc.wait()
 
 
+@functools.lru_cache(maxsize=1)
+def hardware_sched() -> tuple[str, ...]:
+    """``HARDWARE_SCHED`` if this user may use it (``chrt`` present, SCHED_FIFO allowed),
+    else () with a warning: the simulator then runs at normal priority."""
+    try:
+        ok = subprocess.run([*HARDWARE_SCHED, "true"], capture_output=True,
+                            check=False).returncode == 0
+    except OSError:
+        ok = False
+    if not ok:
+        print("realtime-check: SCHED_FIFO not permitted: the simulator runs at normal "
+              "priority", file=sys.stderr)
+    return HARDWARE_SCHED if ok else ()
+
+
 def _free_udp_port() -> int:
     import socket
 
@@ -84,9 +100,10 @@ def fly(workdir: Path, exp: int, controller: str, seed: int, course: str = "pape
         sim_args: tuple[str, ...] = (), sched: str = "robot",
         clock: str = "realtime") -> dict[str, Any]:
     """One run; returns its row of the report. ``sched`` "robot": the onboard service as
-    deployed (``[loop] realtime = true``: SCHED_FIFO 50, locked memory) and the simulator,
-    which stands in for the drives and sensors, at nice -15 (hardware does not wait for a
-    CPU; SCHED_FIFO for it too starved loopback delivery: 85-170 ms onboard stalls);
+    deployed (``[loop] realtime = true``: SCHED_FIFO 50, locked memory) and the simulator
+    with its hub, which stand in for the drives and sensors, at SCHED_FIFO 60: hardware never
+    waits for the host's computation (below the onboard service, at 40, the onboard loop
+    stalled 85-170 ms; at nice -15 the simulator itself stalled 50-1,200 ms under load);
     "normal": everything on the default scheduler, as in issue 21's runs."""
     workdir.mkdir(parents=True, exist_ok=True)
     robot = sched == "robot"
@@ -101,7 +118,7 @@ def fly(workdir: Path, exp: int, controller: str, seed: int, course: str = "pape
     try:
         with open(workdir / "serve.stderr", "wb") as err:
             serve = subprocess.Popen(
-                [*(HARDWARE_SCHED if robot else ()),
+                [*(hardware_sched() if robot else ()),
                  sys.executable, "-m", "sim_bridge.cli", "serve", f"--{clock}", "--course",
                  course, "--seed", str(seed), "--truth-log", str(truth), "--endpoints",
                  str(endpoints), *sim_args],

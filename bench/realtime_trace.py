@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import faulthandler
 import gc
 import json
 import os
@@ -36,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.realtime_check import HARDWARE_SCHED, _env, _free_udp_port, _stop, cpu_hog
+from bench.realtime_check import _env, _free_udp_port, _stop, cpu_hog, hardware_sched
 from onboard.config import VehicleConfig
 from onboard.devices import DeviceConfig
 from onboard.drivers.can_drive import CanDriveClient
@@ -140,9 +141,15 @@ class Probes:
                 probes.names[me.native_id or 0] = me.name
                 probes.frames.append((sent, handled, client.encoder_frames(0), me.name))
 
+        dump = os.environ.get("TRACE_DUMP_MS")  # a tick longer than this: every stack
+
         def on_tick(vehicle: Vehicle, t_s: float) -> None:
             start = time.time()
+            if dump:
+                faulthandler.dump_traceback_later(float(dump) / 1e3)
             tick(vehicle, t_s)
+            if dump:
+                faulthandler.cancel_dump_traceback_later()
             me = threading.current_thread()
             probes.names[me.native_id or 0] = "control loop"
             if vehicle.snaps:
@@ -228,7 +235,7 @@ def trace(io: str, switch_us: float, exp: int, controller: str, seed: int,
         store.save(work / "p.parm")
         endpoints = work / "endpoints.json"
         serve = subprocess.Popen(
-            [*(HARDWARE_SCHED if robot_sched else ()),
+            [*(hardware_sched() if robot_sched else ()),
              sys.executable, "-m", "sim_bridge.cli", "serve", "--realtime", "--course", "paper",
              "--seed", str(seed), "--endpoints", str(endpoints)],
             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=_env())

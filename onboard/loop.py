@@ -25,8 +25,9 @@ LOOP_PARAMS = (
           "thread to give back the interpreter lock", reboot_required=True),
     Param("LOOP_OVR_WIN", 5.0, 1.0, 60.0, "s", "Window over which overruns are counted for "
           "the prearm check"),
-    Param("LOOP_OVR_MAX", 5.0, 0.0, 1000.0, "", "Overruns allowed in the window "
-          "before arming is refused (one long tick is not an overrunning loop)", integer=True),
+    Param("LOOP_OVR_MAX", 12.0, 0.0, 1000.0, "", "Overruns allowed in the window "
+          "before arming is refused (one long tick is not an overrunning loop; 12 in 5 s is "
+          "0.5 % of the ticks at 500 Hz)", integer=True),
 )
 
 

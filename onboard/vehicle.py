@@ -136,14 +136,23 @@ class Vehicle:
 
     # --- parameters -------------------------------------------------------------------------
     def _on_param_change(self, name: str, value: float) -> None:
+        gains = name == "CTL_TYPE" or name.split("_")[0] in ("FAI", "HSMC", "AHSMC", "PID")
+        built: Controller | SpherePilotError | None = None
+        if gains and not self.armed:  # built outside the lock: F-AIHSMC takes ~150 ms, and
+            try:  # the tick waits for the lock (one 147 ms tick in a real-time run)
+                built = make_controller_from_params(self.params)
+            except SpherePilotError as exc:
+                built = exc
         with self._lock:
             self.failsafes.config = safety_config(self.params)
-            if name == "CTL_TYPE" or name.split("_")[0] in ("FAI", "HSMC", "AHSMC", "PID"):
-                if self.armed:
+            if gains:
+                if self.armed or built is None:
                     self._controller_stale = True
                     self._statustext(5, f"{name} takes effect when disarmed")
+                elif isinstance(built, SpherePilotError):
+                    self._statustext(4, f"controller unchanged: {built}")
                 else:
-                    self._rebuild_controller()
+                    self.controller, self._controller_stale = built, False
 
     def _rebuild_controller(self) -> None:
         try:

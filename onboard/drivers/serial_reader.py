@@ -121,8 +121,12 @@ class SerialReader:
         when the descriptor is readable); False (counted) when the read fails or the
         descriptor is readable with nothing to read (device gone, pty closed)."""
         try:
-            waiting = self.port.in_waiting
-            data = self.port.read(min(waiting, MAX_READ_BYTES)) if waiting > 0 else b""
+            if getattr(self.port, "timeout", 0) != 0:
+                # pyserial's read(n) waits up to the port timeout for all n bytes, and a pty's
+                # in_waiting may promise more than one read returns (126-130 ms ticks seen):
+                # timeout 0 is its non-blocking mode, read() returns what is there
+                self.port.timeout = 0  # type: ignore[attr-defined]
+            data = self.port.read(MAX_READ_BYTES)
         except Exception as exc:  # noqa: BLE001 - pyserial raises many kinds; never die
             self._count_error(f"read failed: {exc}")
             return False
