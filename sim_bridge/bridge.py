@@ -137,6 +137,11 @@ class Bridge:
                                                              "seed": s.seed})
             except LogFormatError as exc:
                 raise BridgeError(str(exc)) from exc
+        # A full collection walks ~120,000 objects (numpy, numba, the plant) with the lock
+        # held: ~110 ms here, a stalled world on the wall clock. Freeze what exists now,
+        # before the endpoints say the simulator is ready (clients time it from then).
+        gc.collect()
+        gc.freeze()
         rate: float | int = int(s.rate_hz) if float(s.rate_hz).is_integer() else s.rate_hz
         self.endpoints = {
             "can": {"interface": self.hub.interface, "channel": channel},
@@ -204,10 +209,6 @@ class Bridge:
         """Serve until :meth:`request_stop`, the duration, or a lost hub (BridgeError)."""
         if self.bus is None:
             raise BridgeError("start() the bridge before run()")
-        # A full collection walks ~120,000 objects (numpy, numba, the plant) with the lock
-        # held: ~110 ms here, a stalled world on the wall clock. Freeze what exists now.
-        gc.collect()
-        gc.freeze()
         self._wall_start = time.monotonic()
         try:
             if self.config.clock == "realtime":

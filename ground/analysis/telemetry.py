@@ -56,6 +56,8 @@ START_SPEED_FRACTION = 0.5
 HEARTBEAT_SLACK_S = 1.0
 """How long after the first AUTO heartbeat's date the speed jump may still show up."""
 REFINE_WINDOW_S = 1.0
+V_REF_STEADY_M_S = 0.02
+"""v_ref within this of its value before a reference jump: the mode did not change."""
 END_TOLERANCE_S = 0.25
 """A log covering ``duration_s`` less this is complete (the last samples may be missing)."""
 
@@ -163,11 +165,32 @@ def reference_x(log: TelemetryLog, start: Start, t_dst: np.ndarray,
     return start.x_m + speed * (t_dst - start.boot_s), "x0 + v t"
 
 
+def _position_resets(log: TelemetryLog, start: Start, t: np.ndarray,
+                     stalled: np.ndarray) -> np.ndarray:
+    """Per reference step: an RTK position reset the mode followed, not a stop. One slow
+    (or backward) step, the next advancing again, v_ref the same before and after: a switch
+    to HOLD also jumps the reference once, but its v_ref starts from the estimated speed and
+    ramps down."""
+    resets = np.zeros_like(stalled)
+    named = log.named.get("v_ref_m_s")
+    if named is None or stalled.size < 2:
+        return resets
+    tv, vv = named.in_epoch(start.epoch)
+    if tv.size == 0:
+        return resets
+    v = np.interp(t, tv, vv)  # at the reference's samples: len(t) = len(stalled) + 1
+    after = np.minimum(np.arange(stalled.size) + 2, stalled.size)
+    steady = ((np.abs(v[after[:-1]] - v[:-2]) <= V_REF_STEADY_M_S)
+              & (np.abs(v[1:-1] - v[:-2]) <= V_REF_STEADY_M_S))
+    resets[:-1] = stalled[:-1] & ~stalled[1:] & steady
+    return resets
+
+
 def mission_end(log: TelemetryLog, start: Start, speed: float) -> float | None:
     """When the mission stopped: the first HEARTBEAT that is not AUTO-armed, or earlier, the
-    instant the reference stopped advancing at the speed for two samples in a row (a disarm
-    or failsafe shows there at once, a heartbeat only up to a period later; a single jump back
-    is a position reset); None if it never stopped."""
+    instant the reference stopped advancing at the speed (a disarm or failsafe shows there at
+    once, a heartbeat only up to a period later; a position reset's jump is not a stop, see
+    :func:`_position_resets`); None if it never stopped."""
     ends = [b.t_s for b in log.heartbeats if b.epoch == start.epoch and b.t_s > start.boot_s
             and not (b.custom_mode == AUTO_MODE and b.armed)][:1]
     if "x_ref_m" in log.named:
@@ -176,9 +199,7 @@ def mission_end(log: TelemetryLog, start: Start, speed: float) -> float | None:
             np.concatenate(([start.x_m], x[t > start.boot_s]))
         step, full = np.diff(x), speed * np.diff(t)
         stalled = step < START_SPEED_FRACTION * full
-        # one slow step between advancing ones is the reference moved by an RTK position
-        # reset (the mode follows the estimate), not a stop: a stop stays stopped
-        stalled[:-1] &= stalled[1:]
+        stalled &= ~_position_resets(log, start, t, stalled)
         slow = np.flatnonzero(stalled)
         if slow.size:
             i = int(slow[0])  # stalled here; it may have stopped inside the interval before
