@@ -19,8 +19,9 @@ from dataclasses import dataclass, replace
 from onboard.config import VehicleConfig
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
+from onboard.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
-from onboard.drivers.drive_types import DriveSnapshot
+from onboard.drivers.drive_types import DriveFault, DriveSnapshot
 from onboard.errors import CommandError, SpherePilotError
 from onboard.estimation import Estimate, EstimatorHealth, PlanarEstimator
 from onboard.estimator_failsafe import EstimatorFailsafe, RawSensors, ekf_failsafe_config
@@ -46,6 +47,7 @@ from onboard.protocols.odrive_can import AxisState, ControlMode, InputMode
 from onboard.rtk_events import RtkEvents
 from onboard.safety import (
     Action,
+    FailsafeEvent,
     Failsafes,
     VehicleHealth,
     check_speed_setpoint,
@@ -57,10 +59,12 @@ from onboard.sensor_inputs import SensorInputs
 log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
 GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
+_SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT  # a lost, not failed, drive
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
 TELEMETRY_STALE_S = 0.5  # wall time without a tick: telemetry goes stale-safe (a lockstep
 # period whose frames were lost waits 0.25 s and still ticks; a live loop ticks every 2 ms)
+ARM_HEARTBEATS = 3  # heartbeats after an arm within which drive 0 must be in closed loop
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,25 +131,40 @@ class Vehicle:
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
         self._tick_wall_s = wall_fn()  # when the last tick ran (stale telemetry after it)
+        self.snaps: list[DriveSnapshot] = []  # this tick's drive snapshots, in node order
+        self._drive_loss = DriveLossReaction()
+        self._late = LateFrameWarner()
         self.loop_healthy = True
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan,
                     "imu_rate_rad_s": math.nan, "imu_t_s": -math.inf}
         self._disarm_request: str | None = None
         self._idle_heartbeat = -1  # drive 0 heartbeat count at the last IDLE re-sent
+        self._arm_heartbeat = 0  # drive 0 heartbeat count at the arm (and at the last re-send)
+        self._closed_loop_seen = False  # drive 0 reported CLOSED_LOOP_CONTROL since the arm
+        self._arm_retries = 0
         self._warned_inconsistent = False
         self.log_row: Callable[[float, float, Reference, dict[str, float]], None] | None = None
 
     # --- parameters -------------------------------------------------------------------------
     def _on_param_change(self, name: str, value: float) -> None:
+        gains = name == "CTL_TYPE" or name.split("_")[0] in ("FAI", "HSMC", "AHSMC", "PID")
+        built: Controller | SpherePilotError | None = None
+        if gains and not self.armed:  # built outside the lock: F-AIHSMC takes ~150 ms, and
+            try:  # the tick waits for the lock (one 147 ms tick in a real-time run)
+                built = make_controller_from_params(self.params)
+            except SpherePilotError as exc:
+                built = exc
         with self._lock:
             self.failsafes.config = safety_config(self.params)
             self.ekf_failsafe.config = ekf_failsafe_config(self.params)
-            if name == "CTL_TYPE" or name.split("_")[0] in ("FAI", "HSMC", "AHSMC", "PID"):
-                if self.armed:
+            if gains:
+                if self.armed or built is None:
                     self._controller_stale = True
                     self._statustext(5, f"{name} takes effect when disarmed")
+                elif isinstance(built, SpherePilotError):
+                    self._statustext(4, f"controller unchanged: {built}")
                 else:
-                    self._rebuild_controller()
+                    self.controller, self._controller_stale = built, False
 
     def _rebuild_controller(self) -> None:
         try:
@@ -166,6 +185,7 @@ class Vehicle:
         self.estimator.predict(t_s, self._torque_nm)
         drives = self.devices.drives
         snaps = [drives.snapshot(n) for n in self.devices.nodes]  # once per tick, for all below
+        self.snaps = snaps
         self._read_sensors(t_s, snaps)
         estimate = self.estimator.estimate()
         health = self._health(snaps)
@@ -280,6 +300,7 @@ class Vehicle:
             tuple([s.found for s in snaps]), tuple([s.healthy for s in snaps]),
             tuple([s.axis_error or 0 for s in snaps]), est.ready, est.diverged,
             est.inconsistent, quality, self.loop_healthy,
+            tuple([bool(s.faults) and not s.faults & ~_SILENT for s in snaps]),
         )  # fmt: skip
 
     def _raw_sensors(self) -> RawSensors:
@@ -327,6 +348,15 @@ class Vehicle:
             self._statustext(4, "EKF: sensors disagree with the model (flight, soft ground?)")
         self._warned_inconsistent = health.estimator_inconsistent
         event = self.failsafes.evaluate(health, speed, lean, silence, self.mode is self.hold)
+        late = self._late.update(self._t_s, sum([s.late_frames for s in self.snaps]),
+                                 self.devices.drives.config.encoder_late_s)
+        if late is not None:
+            self._statustext(4, late)
+        if self._react_to_drive_loss(event, speed):
+            return
+        left = self._drive_left_closed_loop()
+        if left is not None:
+            event = FailsafeEvent(Action.DISARM, left)
         if event is None:
             return
         if event.action is Action.DISARM:
@@ -335,6 +365,55 @@ class Vehicle:
         else:
             self._statustext(3, f"Failsafe: {event.reason}: HOLD")
             self._switch(self.hold, self._t_s)
+
+    def _react_to_drive_loss(self, event: FailsafeEvent | None, speed: float) -> bool:
+        """A lost drive: brake in HOLD, then disarm (``onboard.drive_loss``); True if this
+        tick's event was handled here."""
+        lost = event.reason if event is not None and event.action is Action.BRAKE else None
+        verdict = self._drive_loss.update(self._t_s, lost, speed, self.failsafes.config)
+        if verdict is Verdict.BRAKE:
+            self._statustext(2, f"Failsafe: {lost}: braking in HOLD")
+            if self.mode is not self.hold:
+                self._switch(self.hold, self._t_s)
+        elif verdict is Verdict.DISARM:
+            braked_s = self._t_s - self._drive_loss.since_s
+            after = f", braked {braked_s:.2f} s" if braked_s > 0.0 else ""
+            self._statustext(2, f"Failsafe: {self._drive_loss.reason}{after}: disarming")
+            self._disarm()
+        elif verdict is Verdict.REGAINED:
+            self._statustext(4, "Drives back: staying in HOLD")
+        return lost is not None
+
+    def _drive_left_closed_loop(self) -> str | None:
+        """Why drive 0 does not drive although armed (its heartbeat says so), or None. In the
+        first ``ARM_HEARTBEATS`` heartbeats after the arm a lost Set_Axis_State is sent again
+        once per heartbeat; a drive that was in closed loop and left it (rebooted, idled
+        itself) cannot brake: nothing better than a disarm exists."""
+        nodes = self.devices.nodes
+        if LONG_AXIS_NODE not in nodes or not self.snaps:
+            return None
+        drive = self.snaps[nodes.index(LONG_AXIS_NODE)]
+        state = drive.axis_state
+        if state is None or state == AxisState.CLOSED_LOOP_CONTROL:
+            self._closed_loop_seen = self._closed_loop_seen or state is not None
+            return None
+        heard = drive.heartbeat_frames - self._arm_heartbeat
+        if heard <= 0:
+            return None  # no heartbeat since the arm (or the last re-send) yet
+        try:
+            name = AxisState(state).name
+        except ValueError:
+            name = str(state)
+        if self._closed_loop_seen:
+            log.warning("drive 0 left closed loop while armed: %s", name)
+            return "drive 0 out of closed loop"  # STATUSTEXT: 50 characters at most
+        if self._arm_retries >= ARM_HEARTBEATS:
+            log.warning("drive 0 did not enter closed loop after the arm: %s", name)
+            return "drive 0 not in closed loop"
+        self._arm_retries += 1
+        self._arm_heartbeat = drive.heartbeat_frames
+        self.devices.drives.set_axis_state(LONG_AXIS_NODE, AxisState.CLOSED_LOOP_CONTROL)
+        return None
 
     # --- state changes (call with the lock held) --------------------------------------------
     def _switch(self, mode: Mode, t_s: float) -> None:
@@ -348,6 +427,7 @@ class Vehicle:
     def _disarm(self) -> None:
         self.armed = False
         self.ekf_failsafe.reset()
+        self._drive_loss.reset()
         self._torque_nm = 0.0
         self._telemetry = replace(self._telemetry, armed=False, system_status=MAV_STATE_STANDBY)
         # IDLE cuts the motor; the tick sends 0 N m every period from now on. No extra torque
@@ -375,6 +455,9 @@ class Vehicle:
                 LONG_AXIS_NODE, ControlMode.TORQUE_CONTROL, InputMode.PASSTHROUGH
             )
             drives.set_axis_state(LONG_AXIS_NODE, AxisState.CLOSED_LOOP_CONTROL)
+            if LONG_AXIS_NODE in self.devices.nodes:
+                self._arm_heartbeat = drives.snapshot(LONG_AXIS_NODE).heartbeat_frames
+            self._closed_loop_seen, self._arm_retries = False, 0
             self.controller.reset()
             self.armed = True
             self._switch(self.mode, self._t_s)
