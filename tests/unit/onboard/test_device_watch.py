@@ -7,6 +7,7 @@ from typing import Any
 
 from onboard.config import VehicleConfig
 from onboard.device_watch import DeviceProbe, DevicesGone
+from onboard.drivers.drive_types import DriveFault
 from onboard.estimation import EstimatorParams, PlanarEstimator
 from onboard.mavlink import telemetry as tm
 from onboard.mavlink.vehicle_api import MAV_STATE_CRITICAL, SensorHealth, Telemetry, stale_safe
@@ -19,10 +20,13 @@ EXIT_S = 5.0
 class FakeDrives:
     """Healthy drives that accept every command."""
 
+    config = SimpleNamespace(encoder_late_s=0.01)
+
     def snapshot(self, node: int) -> SimpleNamespace:
         return SimpleNamespace(encoder_frames=0, pos_rad=None, vel_rad_s=None, found=True,
                                healthy=True, axis_error=0, bus_voltage_v=24.0,
-                               bus_current_a=0.5, axis_state=None, heartbeat_frames=0)
+                               bus_current_a=0.5, axis_state=None, heartbeat_frames=0,
+                               faults=DriveFault.NONE, late_frames=0)
 
     def __getattr__(self, name: str) -> Any:  # set_input_torque, set_axis_state, ...
         return lambda *args, **kwargs: True
