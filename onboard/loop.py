@@ -17,9 +17,9 @@ STATS_WINDOW = 2048  # ticks kept for the percentiles
 LOOP_PARAMS = (
     Param("LOOP_RATE_HZ", 500.0, 50.0, 1000.0, "Hz", "Control loop rate (on the simulator's "
           "lockstep clock the simulator's rate applies)", integer=True, reboot_required=True),
-    Param("LOOP_IO_POLL", 1.0, 0.0, 1.0, "", "Wall clock: 1 the loop thread reads the CAN bus "
-          "and serial ports itself (one selector, no reader threads), 0 one reader thread per "
-          "device", integer=True, reboot_required=True),
+    Param("LOOP_IO_POLL", 1.0, 0.0, 1.0, "", "1: the loop thread reads the CAN bus (wall "
+          "clock) and the serial ports itself (one selector, no reader threads), 0 one reader "
+          "thread per device", integer=True, reboot_required=True),
     Param("LOOP_SWITCH_US", 1000.0, 100.0, 5000.0, "us", "Python thread switch interval "
           "(sys.setswitchinterval) on the wall clock: the longest the loop waits for another "
           "thread to give back the interpreter lock", reboot_required=True),

@@ -161,14 +161,17 @@ def run_service(options: ServiceOptions) -> int:
     time_fn = sim_time if lockstep else time.monotonic
     if config.realtime and not lockstep:
         log.info("scheduling: %s", try_realtime_scheduling())
-    poller = None
     if not lockstep:
         sys.setswitchinterval(store.get("LOOP_SWITCH_US") * 1e-6)
-        poller = IoPoller() if store.get("LOOP_IO_POLL") >= 1.0 else None
+    poller = IoPoller() if store.get("LOOP_IO_POLL") >= 1.0 else None
     bus = open_can_bus(devices.can.interface, devices.can.channel, devices.can.bitrate)
     opened: list[ImuReader | RtkReader] = []
-    drives = _read_by(poller, CanDriveClient(bus, drive_config(store, devices.drives),
-                                             time_fn=time_fn))
+    # in lockstep the drive client keeps its thread (the lockstep clock waits on it) and the
+    # loop drains the serial ports once a period's frames came: the simulator writes the
+    # period's IMU and RTK bytes first, so every tick fuses its own samples, however loaded
+    # the machine (reader threads fell up to 1.8 s behind at load 8)
+    drives = _read_by(None if lockstep else poller,
+                      CanDriveClient(bus, drive_config(store, devices.drives), time_fn=time_fn))
     try:
         imu = rtk = None
         if devices.imu is not None:
