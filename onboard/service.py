@@ -56,6 +56,7 @@ LOG_COLUMNS = (
 DIAGNOSTIC_COLUMNS = ("S", "S1", "S2", "Sd1", "Sd2", "mu1", "mu2", "eta1", "eta2", "u_raw",
                       "sat", "s1", "s2", "eta", "v_ref", "phi_ref", "i")
 STATS_EVERY_S = 1.0
+WALL_ENCODER_JITTER_S = 5e-4  # an encoder frame's reception stamp on the wall clock (1 sigma)
 LOCKSTEP_BURST_S = 0.005  # wall time for the rest of a period's frames once the first came
 LOCKSTEP_ANSWER_S = 0.25  # no frame of the period in this long: its frames were lost on the bus
 LOCKSTEP_LOST_S = 1.0  # no answer at all for this long (wall): the simulator is gone
@@ -188,10 +189,12 @@ def run_service(options: ServiceOptions) -> int:
             log.info("I/O: the loop thread reads %d devices (selector); switch interval "
                      "%.0f us", poller.sources, sys.getswitchinterval() * 1e6)
         estimator = PlanarEstimator(
-            estimator_params_from_store(store, encoder_sign=config.mounting.encoder_sign)
+            estimator_params_from_store(store, encoder_sign=config.mounting.encoder_sign,
+                                        encoder_time_jitter_s=0.0 if lockstep
+                                        else WALL_ENCODER_JITTER_S)
         )
         vehicle = Vehicle(config, Devices(drives, imu, rtk, devices.drives), estimator, store,
-                          rate_hz=rate_hz)
+                          rate_hz=rate_hz, stamp_by_reception=not lockstep)
         endpoint = MavlinkEndpoint(vehicle, store, config.mavlink_urls, sysid=config.sysid,
                                    signing_key=signing, signing_store=signing_store)
         vehicle._statustext = endpoint.push_statustext

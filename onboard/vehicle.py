@@ -91,6 +91,7 @@ class Vehicle:
         rate_hz: float,
         statustext: Callable[[int, str], None] = lambda severity, text: None,
         wall_fn: Callable[[], float] = time.monotonic,
+        stamp_by_reception: bool = False,
     ) -> None:
         self.config = config
         self.devices = devices
@@ -98,6 +99,9 @@ class Vehicle:
         self.inputs = SensorInputs(estimator, config.origin, config.mounting)
         self.params = params
         self.dt_s = 1.0 / rate_hz
+        self._stamp_by_reception = stamp_by_reception
+        """Wall clock: an encoder sample is as old as the frame's reception says (lockstep: the
+        period's frames are the tick's, and the simulated reception time is the last tick's)."""
         self._statustext = statustext
         self._wall_fn = wall_fn
         self._lock = threading.RLock()
@@ -265,9 +269,12 @@ class Vehicle:
             if velocity is None:
                 velocity = 0.0
             self.raw["enc_pos_rad"], self.raw["enc_vel_rad_s"] = position, velocity
+            t_m = t_s
+            if self._stamp_by_reception and drive.encoder_rx_time_s is not None:
+                t_m = t_s - max(0.0, drive.time_s - drive.encoder_rx_time_s)
             encoder = self.failures.encoder(position, velocity)
             if encoder is not None:
-                self.inputs.encoder(t_s, *encoder)
+                self.inputs.encoder(t_m, *encoder)
         if self.devices.imu is not None:
             imu = self.devices.imu.latest()
             if imu is not None and imu.sequence != self._seen["imu"]:

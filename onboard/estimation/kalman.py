@@ -214,10 +214,14 @@ class PlanarEstimator:
             self._last["encoder"] = t_m
             return Fusion.RESET
         timer = self._timers["encoder"]
+        R = None  # the models' own, unless the time stamp's jitter adds rate x jitter
+        jitter = self.params.encoder_time_jitter_s
+        if jitter > 0.0 and rate is not None:
+            R = self._encoder_r(rate * jitter, self._process.disturbed)
         if rate is None or self._process.disturbed:  # the rate assumes rolling
-            res = self._fuse(mon, self._models["encoder_angle"], t_m, angle)
+            res = self._fuse(mon, self._models["encoder_angle"], t_m, angle, R=R)
         else:
-            res = self._fuse(mon, self._models["encoder"], t_m, angle, rate)
+            res = self._fuse(mon, self._models["encoder"], t_m, angle, rate, R=R)
         if res is not Fusion.IGNORED:  # gated (a sample too old for the history is late)
             timer.seen(t_m)
         if res is Fusion.REJECTED and timer.rejected(t_m):
@@ -530,6 +534,14 @@ class PlanarEstimator:
             self._kf.x = np.array(xs).reshape(STATE_DIM, 1)
         self._history.shift(delta)
         return Fusion.RESET
+
+    def _encoder_r(self, timing_sigma_rad: float, angle_only: bool) -> np.ndarray:
+        """The encoder's R with the time stamp's share ``(rate x jitter)^2`` on the angle."""
+        p = self.params
+        var = p.encoder_angle_sigma_rad**2 + timing_sigma_rad * timing_sigma_rad
+        if angle_only:
+            return np.array([[var]])
+        return np.array([[var, 0.0], [0.0, p.encoder_rate_sigma_rad_s**2]])
 
     def _reset_from_imu(self, t_m: float, pitch: float, rate: float | None) -> Fusion:
         """Lockout reset: ``phi = pitch - c`` and ``phid = rate`` (referred to now), with the

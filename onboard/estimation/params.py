@@ -54,6 +54,10 @@ class EstimatorParams:
     """Encoder angle noise (16384 counts/turn: quantum/sqrt(12) = 1.1e-4 rad, plus margin)."""
     encoder_rate_sigma_rad_s: float = 0.05
     """Encoder velocity-estimate noise."""
+    encoder_time_jitter_s: float = 0.0
+    """1-sigma of an encoder sample's time stamp: the angle's noise grows by ``rate x jitter``
+    (0 when the time is exact, as in lockstep; on the wall clock a frame's reception time
+    jitters by a fraction of a millisecond: 0.1 ms at 18 rad/s is 12 times the angle's noise)."""
     imu_pitch_sigma_rad: float = math.radians(0.25)
     """IMU pitch white noise (vibration, a noisier AHRS than the data sheet's); the slow error
     is ``c``. Its value hardly matters on the desk (0.05-0.25 deg: t_r within 0.1 s)."""
@@ -191,7 +195,7 @@ class EstimatorParams:
         non_negative = (
             "q_accel_m2_s3", "q_ang_accel_rad2_s3", "q_torque_nm2_s", "q_disturbance_m2_s5",
             "q_encoder_offset_rad2_s", "odometry_slip_fraction", "imu_pitch_bias_sigma_rad",
-            "torque_error_fraction", "torque_error_time_s",
+            "torque_error_fraction", "torque_error_time_s", "encoder_time_jitter_s",
             "disturbed_hold_s", "q_accel_disturbed_m2_s3", "q_ang_accel_disturbed_rad2_s3",
             "q_encoder_offset_disturbed_rad2_s", "q_slip_disturbed_m2_s",
         )  # fmt: skip
@@ -248,8 +252,10 @@ def estimator_params() -> list[Param]:
 
 
 def estimator_params_from_store(
-    store: ParamStore, *, encoder_sign: float = 1.0
+    store: ParamStore, *, encoder_sign: float = 1.0, encoder_time_jitter_s: float = 0.0
 ) -> EstimatorParams:
-    """EstimatorParams with the ``EKF_*`` values of ``store`` and the encoder mounting sign."""
+    """EstimatorParams with the ``EKF_*`` values of ``store``, the encoder mounting sign and
+    the jitter of the encoder samples' time stamps."""
     values: dict[str, Any] = {field_name: store.get(name) for field_name, name, *_ in _PARAM_ROWS}
-    return EstimatorParams(encoder_sign=encoder_sign, **values)
+    return EstimatorParams(encoder_sign=encoder_sign, encoder_time_jitter_s=encoder_time_jitter_s,
+                           **values)  # fmt: skip
