@@ -153,10 +153,11 @@ class EstimatorFailsafe:
         self.triggers += 1
         self._brake = make_controller("pid")
         self._x_m, self._t_s, self._slow_since = 0.0, t_s, None
-        self._reference = SpeedReference(accel_max_m_s2=self.config.decel_m_s2, ramp=True)
-        self._reference.set_speed(0.0)
+        ramp = self._reference
+        ramp.accel_max_m_s2 = self.config.decel_m_s2  # HOLD_DECEL now
+        ramp.set_speed(0.0)
         speed = self.raw_speed_m_s(raw)
-        self._reference.start(t_s, 0.0, speed if math.isfinite(speed) else 0.0)
+        ramp.start(t_s, 0.0, speed if math.isfinite(speed) else 0.0)
 
     def raw_speed_m_s(self, raw: RawSensors) -> float:
         """``xd = R (s_e z' - phid)``: the shell's speed if it rolls (NaN without samples)."""

@@ -485,6 +485,11 @@ class PlanarEstimator:
         self._pending_imu = self._pending_rtk = None
         return Fusion.RESET
 
+    def _odometry_reading(self) -> float:
+        """The encoder reading the state predicts now: ``s (x/R + phi) + b``."""
+        xs = self._xs
+        return self.params.encoder_sign * (xs[IX] / self._radius_m + xs[IPHI]) + xs[IB]
+
     def _anchor_offset(self, reading_rad: float) -> None:
         """Set ``b`` so that the encoder reading (referred to now) equals ``s (x/R + phi) + b``:
         ``b = z - s (x/R + phi)`` with that expression's covariance, ``J = [-s/R, 0, -s, 0, 0,
@@ -514,8 +519,7 @@ class PlanarEstimator:
             self._mon["rtk"].ignored += 1
             return Fusion.IGNORED
         xs = self._xs
-        s, r = self.params.encoder_sign, self._radius_m
-        reading = s * (xs[IX] / r + xs[IPHI]) + xs[IB]
+        reading = self._odometry_reading()
         new_x = x_m + (xs[IX] - past[IX])
         delta = [0.0] * STATE_DIM
         delta[IX] = new_x - xs[IX]
@@ -552,8 +556,7 @@ class PlanarEstimator:
         if age > p.imu_reset_max_age_s:
             self._mon["imu"].ignored += 1
             return Fusion.IGNORED
-        s, r = p.encoder_sign, self._radius_m
-        reading = s * (xs[IX] / r + xs[IPHI]) + xs[IB]
+        reading = self._odometry_reading()
         w = xs[IPHID] if rate is None else rate
         delta = [0.0] * STATE_DIM
         delta[IPHI] = pitch - xs[IC] + age * w - xs[IPHI]
