@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test soak bench fuzz lint venv clean mavproxy-check results fullstack-mc realtime-check
+.PHONY: demo test wheel-check soak bench fuzz lint venv clean mavproxy-check results fullstack-mc realtime-check
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,11 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# The robot's install path: build the wheel, install it into a fresh venv outside the checkout,
+# run the three programs and one desk experiment from an empty folder (.ci/wheel-check; CI runs it).
+wheel-check: $(STAMP)
+	PYTHON=$(PYTHON) VENV_PYTHON=$(BIN)/python .ci/wheel-check
 
 # The simulated-hour soak (tests/faults/test_soak.py): SOAK_SIM_S=7200 make soak for two hours.
 soak: $(STAMP)

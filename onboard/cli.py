@@ -16,6 +16,7 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from importlib.metadata import version
 from typing import NoReturn
 
 from onboard.devices import DeviceConfig
@@ -147,6 +148,8 @@ def _run(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = _Parser(prog=PROG, description="SpherePilot onboard autopilot and hardware tools")
+    parser.add_argument("--version", action="version",
+                        version=f"%(prog)s {version('spherepilot')}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                 parser_class=_Parser)
     _add_probe(sub)

@@ -11,6 +11,7 @@ import json
 import sys
 import typing
 from collections.abc import Iterator, Sequence
+from importlib.metadata import version
 from typing import cast
 
 from sim_bridge.serve import add_serve_parser
@@ -114,6 +115,8 @@ def _experiment(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="spherepilot-sim", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version",
+                        version=f"%(prog)s {version('spherepilot')}")
     sub = parser.add_subparsers(dest="command", required=True)
     exp = sub.add_parser("experiment", help="run one of the paper's experiments in-process")
     exp.add_argument("--exp", type=int, choices=(1, 2, 3), default=1)
