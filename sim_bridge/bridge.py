@@ -19,7 +19,8 @@ Clocks (one thread, no GIL contention; the hub runs in its own process):
   (the RTK's UTC stamps then jump against the host's clock: 0.6 m position resets at 3 m/s).
 - ``lockstep``: one step per Set_Input_Torque for node 0 (node-1 commands are handled but do
   not advance time). A step writes the period's IMU/RTK bytes to the ptys BEFORE it sends the
-  encoder frames of nodes 0 and 1, so a client woken by node 0's encoder finds them queued.
+  encoder frames of nodes 0 and 1, and waits until the kernel has made them readable (see
+  :mod:`sim_bridge.emulators.pty`), so a client woken by node 0's encoder can read them.
   ``speedup`` caps it at that many times real time. While no step happens for
   ``idle_heartbeat_s`` (wall), every drive's Heartbeat is sent every ``idle_heartbeat_s``, so
   a client can find the drives before it commands them. Deterministic for a seed.
@@ -63,6 +64,7 @@ RTK_BAUD = 115_200
 MAX_LAG_S = 0.1
 REALTIME_MAX_LAG_S = 0.5
 INPUT_POLL_STEPS = 20  # read what readers wrote to the ptys every this many steps
+SERIAL_DELIVERY_TIMEOUT_S = 1.0  # lockstep: longest wait for a step's serial bytes to be readable
 Clock = Literal["lockstep", "realtime"]
 
 
@@ -331,10 +333,17 @@ class Bridge:
         if self.truth is not None:
             self.truth.append([*self.sim.truth_row(), time.monotonic()])
         assert self.imu_port is not None and self.rtk_port is not None
+        lockstep = self.config.clock == "lockstep"
+        if lockstep:
+            self.imu_port.mark()
+            self.rtk_port.mark()
         for packet in out.imu:
             self.imu_port.write_message(packet)
         for epoch in out.rtk:
             self.rtk_port.write_message(epoch)
+        if lockstep:  # the period's bytes readable before its encoder frames: the step's data
+            self.imu_port.await_readable(SERIAL_DELIVERY_TIMEOUT_S)
+            self.rtk_port.await_readable(SERIAL_DELIVERY_TIMEOUT_S)
         self._send(out.frames)
         if self.sim.step_index % INPUT_POLL_STEPS == 0:
             self._poll_ptys()

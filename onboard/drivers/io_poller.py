@@ -10,8 +10,12 @@ at the start of a tick takes whatever came during the last part of the wait.
 Works with anything that has a ``fileno()`` that select() accepts: python-can's ``socketcan``
 bus (a raw CAN socket), the simulator's ``spherepilot_vcan`` bus (a TCP socket), pyserial ports
 on real serial devices and pseudo-terminals. A source without one is reported by :meth:`add`
-(False) and keeps its own reader thread. A source whose read fails is rested for
-``ERROR_BACKOFF_S`` (a dead device must not spin the loop), then tried again.
+(False) and keeps its own reader thread. A source whose read fails ``FAILURES_BEFORE_REST``
+times in a row is rested for ``ERROR_BACKOFF_S`` (a dead device reports readable at once, again
+and again: it must not spin the loop), then tried again. One failed read between good ones is
+not rested: a loaded machine's pty can report readable and then have nothing to read, and a
+0.1 s rest of the IMU was 0.25 s of vehicle time in lockstep at 2.5x real time, enough for the
+estimator failsafe's "no raw IMU".
 """
 
 from __future__ import annotations
@@ -21,7 +25,8 @@ import time
 from collections.abc import Callable
 from typing import Protocol
 
-ERROR_BACKOFF_S = 0.1
+ERROR_BACKOFF_S = 0.02
+FAILURES_BEFORE_REST = 3
 
 
 class Pollable(Protocol):
@@ -42,6 +47,7 @@ class IoPoller:
         self._selector = selectors.DefaultSelector()
         self._sources: list[Pollable] = []
         self._resting: dict[int, tuple[Pollable, float]] = {}
+        self._failing: dict[int, int] = {}  # id(source) -> failed reads in a row
         self.reads = 0
         self.failures = 0
 
@@ -90,9 +96,16 @@ class IoPoller:
             ok = source.read_ready()
         except Exception:  # noqa: BLE001 - a driver must not kill the loop; rest it instead
             ok = False
-        if not ok:
-            self.failures += 1
-            self._rest(source)
+        if ok:
+            self._failing.pop(id(source), None)
+            return
+        self.failures += 1
+        in_a_row = self._failing.get(id(source), 0) + 1
+        if in_a_row < FAILURES_BEFORE_REST:
+            self._failing[id(source)] = in_a_row
+            return
+        self._failing.pop(id(source), None)
+        self._rest(source)
 
     def _rest(self, source: Pollable) -> None:
         try:

@@ -11,6 +11,12 @@ nobody reads) waits in a bounded backlog of whole messages; when the backlog exc
 comes back gets recent data, and the byte stream stays frame-aligned (a started message is
 always finished). A reader that reopens the port may still find up to the kernel queue of old
 bytes (flush the input buffer on open, as for a real UART).
+
+Bytes written to the master are not readable at once: the kernel hands them to the slave's
+line discipline from a worker thread, which a loaded machine runs hundreds of ms late (p99
+0.5 s against 19 ms for a socket pair, measured at load 11 on 2 cores). In lockstep that would
+lose the IMU for whole seconds of simulated time, so :meth:`PtyPort.await_readable` waits until
+what was written since :meth:`PtyPort.mark` is readable (``FIONREAD`` on the slave held here).
 """
 
 from __future__ import annotations
@@ -19,9 +25,15 @@ import contextlib
 import errno
 import fcntl
 import os
+import struct
+import termios
+import time
 import tty
 from collections import deque
 from dataclasses import dataclass
+
+LDISC_CAPACITY_BYTES = 4095  # the most FIONREAD shows: N_TTY's read buffer, less one
+_SETTLE_POLL_S = 50e-6
 
 
 @dataclass(slots=True)
@@ -33,6 +45,7 @@ class PtyStats:
     dropped_messages: int = 0
     dropped_bytes: int = 0
     read_bytes: int = 0  # bytes the reader wrote to us
+    late_deliveries: int = 0  # await_readable gave up before the bytes were readable
 
 
 class PtyPort:
@@ -57,6 +70,7 @@ class PtyPort:
             raise
         self._master: int | None = master
         self._slave: int | None = slave
+        self._mark = (0, 0)  # (readable bytes, written bytes) at mark()
 
     @property
     def master_fd(self) -> int:
@@ -102,6 +116,40 @@ class PtyPort:
             backlog.popleft()
             self._backlog_bytes -= len(head)
             self._head_sent = 0
+
+    def readable_bytes(self) -> int:
+        """Bytes a reader of the slave can read now (``FIONREAD``; 0 once closed)."""
+        if self._slave is None:
+            return 0
+        try:
+            raw = fcntl.ioctl(self._slave, termios.FIONREAD, b"\0\0\0\0")
+        except OSError:
+            return 0
+        return int(struct.unpack("i", raw)[0])
+
+    def mark(self) -> None:
+        """Remember what is readable and written now, for :meth:`await_readable`."""
+        self._mark = (self.readable_bytes(), self.stats.written_bytes)
+
+    def await_readable(self, timeout_s: float) -> bool:
+        """Wait (at most ``timeout_s``) until the bytes written since :meth:`mark` can be read:
+        readable bytes grown by as many, or to the line discipline's capacity (a reader that far
+        behind is served in order anyway), or shrunk (a reader took some: it is awake). For a
+        reader that does not read while it waits, as a lockstep client waits for its step."""
+        readable_at_mark, written_at_mark = self._mark
+        written = self.stats.written_bytes - written_at_mark
+        if written <= 0:
+            return True
+        target = min(readable_at_mark + written, LDISC_CAPACITY_BYTES)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            readable = self.readable_bytes()
+            if readable >= target or readable < readable_at_mark:
+                return True
+            if time.monotonic() >= deadline:
+                self.stats.late_deliveries += 1
+                return False
+            time.sleep(_SETTLE_POLL_S)
 
     def _trim(self) -> None:
         backlog = self._backlog

@@ -12,7 +12,7 @@ from typing import Any
 import can
 
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader
-from onboard.drivers.io_poller import IoPoller
+from onboard.drivers.io_poller import ERROR_BACKOFF_S, FAILURES_BEFORE_REST, IoPoller
 from onboard.protocols import odrive_can as oc
 from onboard.protocols.xbus import EulerAngles, ImuSample, encode_mtdata2
 
@@ -61,7 +61,8 @@ def test_given_a_closed_pty_then_the_poller_rests_it_and_keeps_time(
         began = time.monotonic()
         poller.wait_until(began + 0.3)
         assert time.monotonic() - began < 0.35
-        assert poller.failures >= 1 and poller.failures <= 5  # rested, not spun on
+        rests = 0.3 / ERROR_BACKOFF_S + 1
+        assert 1 <= poller.failures <= FAILURES_BEFORE_REST * rests  # rested, not spun on
         assert imu.snapshot().read_errors >= 1
     finally:
         poller.close()
@@ -86,3 +87,54 @@ def test_given_gaps_between_encoder_frames_then_late_ones_are_counted(
                                                is_extended_id=False))
     assert drives.snapshot(0).late_frames == 2
     assert drives.snapshot(0).encoder_frames == 6
+
+
+class _FlakySource:
+    """A readable descriptor whose reads fail on the given read numbers (1-based)."""
+
+    def __init__(self, failing_reads: set[int]) -> None:
+        self._r, self._w = os.pipe()
+        os.write(self._w, b"x")  # always readable
+        self.failing_reads = failing_reads
+        self.reads = 0
+
+    def fileno(self) -> int:
+        return self._r
+
+    def read_ready(self) -> bool:
+        self.reads += 1
+        return self.reads not in self.failing_reads
+
+    def close(self) -> None:
+        os.close(self._r)
+        os.close(self._w)
+
+
+def test_given_one_failed_read_between_good_ones_then_the_source_is_not_rested() -> None:
+    source = _FlakySource(failing_reads={2, 5, 8})
+    poller = IoPoller()
+    try:
+        assert poller.add(source)
+        for _ in range(10):
+            poller.drain()
+        # then every drain read it: the isolated failures did not take it out for a rest
+        assert source.reads == 10 and poller.failures == 3
+    finally:
+        poller.close()
+        source.close()
+
+
+def test_given_failed_reads_in_a_row_then_the_source_is_rested() -> None:
+    source = _FlakySource(failing_reads=set(range(1, 100)))
+    poller = IoPoller()
+    try:
+        assert poller.add(source)
+        for _ in range(10):
+            poller.drain()
+        assert source.reads == FAILURES_BEFORE_REST  # then resting: not read again at once
+        time.sleep(ERROR_BACKOFF_S * 1.5)
+        poller.drain()
+        assert source.reads == FAILURES_BEFORE_REST + 1  # and tried again after the rest
+    finally:
+        poller.close()
+        source.close()

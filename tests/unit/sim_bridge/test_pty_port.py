@@ -96,3 +96,33 @@ def test_close_is_idempotent_and_stops_writing() -> None:
     assert p.stats.messages == 0
     with pytest.raises(ValueError):
         _ = p.master_fd
+
+
+def test_given_a_step_of_writes_then_await_readable_returns_once_a_reader_can_read_them(
+        port: PtyPort) -> None:
+    fd = open_reader(port.path)
+    try:
+        for step in range(50):  # a lockstep client that reads only after its step's frame
+            port.mark()
+            message = bytes([step]) * 88
+            port.write_message(message)
+            assert port.await_readable(1.0)
+            # then the step's bytes are readable now, without waiting for the kernel's worker
+            assert os.read(fd, 65536) == message
+        assert port.stats.late_deliveries == 0
+    finally:
+        os.close(fd)
+
+
+def test_given_nobody_reads_then_await_readable_does_not_wait_once_the_queue_is_full(
+        port: PtyPort) -> None:
+    for _ in range(200):  # 20 kB: the line discipline is full, the rest waits in the kernel
+        port.mark()
+        port.write_message(b"N" * 100)
+        port.await_readable(0.5)
+    began = time.monotonic()
+    port.mark()
+    port.write_message(b"N" * 100)
+    assert port.await_readable(0.5)
+    assert time.monotonic() - began < 0.25
+    assert port.readable_bytes() == 4095
