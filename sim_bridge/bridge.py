@@ -64,7 +64,8 @@ RTK_BAUD = 115_200
 MAX_LAG_S = 0.1
 REALTIME_MAX_LAG_S = 0.5
 INPUT_POLL_STEPS = 20  # read what readers wrote to the ptys every this many steps
-SERIAL_DELIVERY_TIMEOUT_S = 1.0  # lockstep: longest wait for a step's serial bytes to be readable
+SERIAL_DELIVERY_TIMEOUT_S = 0.15  # lockstep: longest wait for a step's serial bytes to be readable
+# (below the client's 0.25 s "frames lost" wait: a starved kernel worker delays data, not time)
 Clock = Literal["lockstep", "realtime"]
 
 

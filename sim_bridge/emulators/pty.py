@@ -25,6 +25,7 @@ import contextlib
 import errno
 import fcntl
 import os
+import select
 import struct
 import termios
 import time
@@ -34,6 +35,7 @@ from dataclasses import dataclass
 
 LDISC_CAPACITY_BYTES = 4095  # the most FIONREAD shows: N_TTY's read buffer, less one
 _SETTLE_POLL_S = 50e-6
+_SETTLE_WAIT_S = 0.01
 
 
 @dataclass(slots=True)
@@ -146,10 +148,14 @@ class PtyPort:
             readable = self.readable_bytes()
             if readable >= target or readable < readable_at_mark:
                 return True
-            if time.monotonic() >= deadline:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
                 self.stats.late_deliveries += 1
                 return False
-            time.sleep(_SETTLE_POLL_S)
+            if readable == 0 and self._slave is not None:  # woken when the first bytes land
+                select.select([self._slave], [], [], min(left, _SETTLE_WAIT_S))
+            else:
+                time.sleep(_SETTLE_POLL_S)
 
     def _trim(self) -> None:
         backlog = self._backlog
