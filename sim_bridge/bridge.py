@@ -1,6 +1,7 @@
 """The simulator service (``spherepilot-sim serve``): the composition root of the simulator.
 
-Wires a vcan hub CHILD PROCESS and this process's python-can client of it, the
+Wires a vcan hub CHILD PROCESS and this process's python-can client of it (or, with
+``BridgeConfig.can``, any python-can bus: :mod:`sim_bridge.sim_can`), the
 :class:`~sim_bridge.simulation.Simulation` (plant, course, drives, IMU, RTK, faults), two
 pseudo-terminals and a clock, then publishes the endpoints (interfaces.md)::
 
@@ -8,6 +9,8 @@ pseudo-terminals and a clock, then publishes the endpoints (interfaces.md)::
      "imu": {"port": "/dev/pts/N", "baud": 921600}, "rtk": {"port": "/dev/pts/M", "baud": 115200},
      "clock": "lockstep", "rate_hz": 500, "drives": [0, 1], "pid": ..., "hub_pid": ...,
      "seed": 0, "course": "paper", "speedup": null}
+
+(on a configured bus: its ``{"interface", "channel"[, "bitrate"]}`` and ``"hub_pid": null``).
 
 Clocks (one thread, no GIL contention; the hub runs in its own process):
 
@@ -54,6 +57,7 @@ from onboard.log import LogFormatError, LogWriter
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.emulators.pty import PtyPort
 from sim_bridge.hub_process import HubProcess, HubStartError
+from sim_bridge.sim_can import DriveBus, SimCanBus
 from sim_bridge.simulation import TRUTH_COLUMNS, SimConfig, Simulation, StepOutput
 from sim_bridge.vcan import VirtualCanBus
 
@@ -82,6 +86,7 @@ class BridgeConfig:
     idle_heartbeat_s: float = 0.1
     free_run_after_s: float | None = None  # lockstep: wall silence before time goes on alone
     truth_log_path: Path | None = None
+    can: SimCanBus | None = None  # the drives' bus; None = start the built-in hub
 
     def __post_init__(self) -> None:
         if self.clock not in ("lockstep", "realtime"):
@@ -102,7 +107,7 @@ class Bridge:
         self.config = config
         self.sim = Simulation(config.sim)
         self.hub = HubProcess()
-        self.bus: VirtualCanBus | None = None
+        self.bus: VirtualCanBus | DriveBus | None = None
         self.imu_port: PtyPort | None = None
         self.rtk_port: PtyPort | None = None
         self.endpoints: dict[str, Any] = {}
@@ -120,15 +125,29 @@ class Bridge:
     # -- lifecycle -----------------------------------------------------------------------
 
     def start(self) -> dict[str, Any]:
-        """Start the hub, connect, open the ptys, write the endpoints; return them."""
+        """Start the hub (or open the configured bus), open the ptys, write the endpoints;
+        return them."""
+        c, s = self.config, self.config.sim
         try:
-            channel = self.hub.start()
-            self.bus = VirtualCanBus(channel)
+            if c.can is None:
+                channel = self.hub.start()
+                can_endpoint: dict[str, Any] = {"interface": self.hub.interface,
+                                                "channel": channel}
+                self.bus = VirtualCanBus(channel)
+            else:
+                can_endpoint = c.can.endpoint()
+                self.bus = DriveBus(c.can, sorted(self.sim.drives))
             self.imu_port = PtyPort("imu")
             self.rtk_port = PtyPort("rtk")
-        except (HubStartError, can.CanError, OSError) as exc:
-            raise BridgeError(f"cannot start the simulator: {exc}") from exc
-        c, s = self.config, self.config.sim
+        except (HubStartError, can.CanError, OSError, ValueError, ImportError,
+                NotImplementedError) as exc:
+            where = "" if c.can is None else f" on CAN {c.can.interface} {c.can.channel}"
+            hint = ""
+            if c.can is not None and c.can.interface == "socketcan":
+                hint = (f"; is the link up? ('ip link show {c.can.channel}'; a vcan0: "
+                        "deploy/vcan-up.sh)")
+            raise BridgeError(f"cannot start the simulator{where}: "
+                              f"{exc or type(exc).__name__}{hint}") from exc
         if c.truth_log_path is not None:
             try:
                 self.truth = LogWriter(c.truth_log_path, (*TRUTH_COLUMNS, ("mono_s", "s")),
@@ -144,7 +163,7 @@ class Bridge:
         gc.freeze()
         rate: float | int = int(s.rate_hz) if float(s.rate_hz).is_integer() else s.rate_hz
         self.endpoints = {
-            "can": {"interface": self.hub.interface, "channel": channel},
+            "can": can_endpoint,
             "imu": {"port": self.imu_port.path, "baud": IMU_BAUD},
             "rtk": {"port": self.rtk_port.path, "baud": RTK_BAUD},
             "clock": c.clock, "rate_hz": rate, "drives": sorted(self.sim.drives),
@@ -157,8 +176,9 @@ class Bridge:
             except OSError as exc:
                 raise BridgeError(f"cannot write endpoints file {c.endpoints_path}: "
                                   f"{exc.strerror}") from exc
-        LOG.info("simulator ready: %s clock at %s Hz, CAN %s, IMU %s, RTK %s", c.clock, rate,
-                 channel, self.imu_port.path, self.rtk_port.path)
+        LOG.info("simulator ready: %s clock at %s Hz, CAN %s %s, IMU %s, RTK %s", c.clock, rate,
+                 can_endpoint["interface"], can_endpoint["channel"], self.imu_port.path,
+                 self.rtk_port.path)
         return self.endpoints
 
     def request_stop(self) -> None:
@@ -198,6 +218,9 @@ class Bridge:
         out = self.sim.summary()
         out.update(wall_s=round(wall, 3), overruns=self.overruns, idle_bursts=self.idle_bursts,
                    free_runs=self.free_runs, free_steps=self.free_steps)
+        if isinstance(self.bus, DriveBus):
+            out.update(can_send_errors=self.bus.send_errors,
+                       can_error_frames=self.bus.error_frames)
         for name, port in (("imu_pty", self.imu_port), ("rtk_pty", self.rtk_port)):
             if port is not None:
                 out[name] = asdict(port.stats)
@@ -216,7 +239,7 @@ class Bridge:
             else:
                 self._run_lockstep()
         except can.CanOperationError as exc:
-            raise BridgeError(f"lost the virtual CAN bus: {exc}") from exc
+            raise BridgeError(f"lost the CAN bus: {exc}") from exc
 
     def _done(self) -> bool:
         d = self.config.duration_s
@@ -358,5 +381,9 @@ class Bridge:
         bus = self.bus
         assert bus is not None
         if frames:
-            bus.send_batch([can.Message(arbitration_id=f.arbitration_id, data=f.data,
-                                        is_extended_id=False) for f in frames], timeout=1.0)
+            msgs = [can.Message(arbitration_id=f.arbitration_id, data=f.data,
+                                is_extended_id=False) for f in frames]
+            if isinstance(bus, DriveBus):
+                bus.send_batch(msgs)
+            else:
+                bus.send_batch(msgs, timeout=1.0)

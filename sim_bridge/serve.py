@@ -2,7 +2,8 @@
 
 ``serve [--lockstep | --realtime] [--speedup X] [--rate-hz N] [--course {paper,flat}]
 [--seed N] [--endpoints FILE] [--faults FILE] [fault flags] [--duration S]
-[--free-run-after S] [--truth-log FILE]``
+[--free-run-after S] [--truth-log FILE] [--config FILE] [--can-interface NAME
+--can-channel CHANNEL [--can-bitrate BIT_S]]``
 
 Default clock: lockstep (what the demo and the tests use: deterministic, as fast as the client
 commands). When ready, the endpoints JSON is written atomically to FILE (if given) and printed
@@ -11,7 +12,9 @@ as one line on stdout; logs go to stderr. SIGINT/SIGTERM stop it cleanly (exit 0
 ``--free-run-after S``: in lockstep, once the client (after its first simulated second) has
 gone S wall seconds without a torque command, time goes on by itself (as for a robot whose
 computer died: the drives' watchdogs then act). ``--truth-log FILE``: the plant's true state
-every step as a ``.splog``.
+every step as a ``.splog``. ``--can-interface``/``--can-channel`` (or the ``[can]`` table of
+``--config FILE``) put the emulated drives on that python-can bus instead of the built-in hub
+(:mod:`sim_bridge.sim_can`).
 Fault flags and the fault file: :mod:`sim_bridge.faults`.
 """
 
@@ -75,6 +78,17 @@ def add_serve_parser(sub: Any) -> None:
                         "S wall seconds without a torque command")
     p.add_argument("--truth-log", type=Path, metavar="FILE",
                    help="write the true plant and drive-0 state every step (.splog)")
+    b = p.add_argument_group("CAN bus of the emulated drives (default: the built-in hub)")
+    b.add_argument("--config", type=Path, metavar="FILE",
+                   help="a simulator configuration TOML file ([can] interface, channel, "
+                        "bitrate); the flags below win")
+    b.add_argument("--can-interface", metavar="NAME",
+                   help="python-can interface: socketcan, spherepilot_vcan, virtual, ...")
+    b.add_argument("--can-channel", metavar="CHANNEL",
+                   help="its channel: vcan0, can1, 127.0.0.1:PORT (a hub), ...")
+    b.add_argument("--can-bitrate", type=int, metavar="BIT_S",
+                   help="bit rate for interfaces python-can configures (not socketcan: "
+                        "'ip link' sets it)")
     p.add_argument("--log-level", default="INFO",
                    choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     f = p.add_argument_group("fault injection (simulated seconds; see sim_bridge.faults)")
@@ -112,19 +126,23 @@ def faults_from_args(args: argparse.Namespace) -> FaultConfig:
 def serve(args: argparse.Namespace) -> int:
     """Run the service; the exit status."""
     from sim_bridge.bridge import Bridge, BridgeConfig, BridgeError
+    from sim_bridge.sim_can import SimCanConfigError, bus_from_options
 
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s: %(message)s")
     log = logging.getLogger("spherepilot-sim.serve")
     try:
         faults = faults_from_args(args)
-    except FaultConfigError as exc:
+        can_bus = bus_from_options(args.can_interface, args.can_channel, args.can_bitrate,
+                                   args.config)
+    except (FaultConfigError, SimCanConfigError) as exc:
         print(f"spherepilot-sim serve: error: {exc}", file=sys.stderr)
         return 2
     sim = SimConfig(rate_hz=args.rate_hz, course=args.course, seed=args.seed, faults=faults)
     config = BridgeConfig(sim=sim, clock=args.clock, speedup=args.speedup,
                           endpoints_path=args.endpoints, duration_s=args.duration,
-                          free_run_after_s=args.free_run_after, truth_log_path=args.truth_log)
+                          free_run_after_s=args.free_run_after, truth_log_path=args.truth_log,
+                          can=can_bus)
     bridge = Bridge(config)
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
