@@ -15,6 +15,7 @@ from contextlib import ExitStack
 from typing import Any
 
 from onboard.devices import DeviceConfig
+from onboard.drivers.can_bus_health import interface_name
 from onboard.drivers.can_drive import CanDriveClient, open_can_bus
 from onboard.drivers.drive_types import DriveClientConfig, DriveSnapshot
 from onboard.drivers.imu import ImuReader, ImuSnapshot
@@ -117,8 +118,13 @@ def _can(devices: DeviceConfig, client: CanDriveClient | None, error: str | None
     out: Report = {"configured": cfg is not None,
                    "interface": cfg.interface if cfg else None,
                    "channel": cfg.channel if cfg else None}
-    if client is not None:
-        st = client.bus_stats()
+    if client is not None:  # the bus opened: name what python-can found (also from $CAN_*)
+        client.poll_bus_state()
+        st, health = client.bus_stats(), client.bus_health()
+        out.update(interface=out["interface"] or interface_name(client.bus),
+                   channel_info=health.interface, state=health.state.value,
+                   bus_off_events=health.bus_off_events, last_error_frame=health.last_error,
+                   timestamps="bus" if st.bus_stamped_frames else "reception")
         out.update(frames=st.frames, unknown_frames=st.unknown_frames,
                    malformed_frames=st.malformed_frames, error_frames=st.error_frames,
                    other_nodes=sorted(st.other_nodes), send_errors=st.send_errors,
@@ -205,7 +211,9 @@ def format_report(report: Report) -> str:
              for r in rows]
     can = report["can"]
     if can.get("configured"):
-        lines.append(f"CAN {can['interface']} {can['channel']}: {can.get('frames', 0)} frames, "
+        where = can.get("channel_info") or f"{can['interface']} {can['channel']}"
+        state = f" ({can['state']})" if can.get("state") not in (None, "active") else ""
+        lines.append(f"CAN {where}{state}: {can.get('frames', 0)} frames, "
                      f"{can.get('unknown_frames', 0)} unknown, "
                      f"{can.get('malformed_frames', 0)} malformed"
                      + (f", other nodes {can['other_nodes']}" if can.get("other_nodes") else "")

@@ -172,7 +172,8 @@ def run_service(options: ServiceOptions) -> int:
     # period's IMU and RTK bytes first, so every tick fuses its own samples, however loaded
     # the machine (reader threads fell up to 1.8 s behind at load 8)
     drives = _read_by(None if lockstep else poller,
-                      CanDriveClient(bus, drive_config(store, devices.drives), time_fn=time_fn))
+                      CanDriveClient(bus, drive_config(store, devices.drives), time_fn=time_fn,
+                                     bus_time_fn=None if lockstep else time.time))
     try:
         imu = rtk = None
         if devices.imu is not None:

@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+from onboard.can_bus_events import CanBusEvents
 from onboard.config import VehicleConfig
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
@@ -59,7 +60,8 @@ from onboard.sensor_inputs import SensorInputs
 log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
 GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
-_SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT  # a lost, not failed, drive
+# a lost, not failed, drive (bus-off included: it may come back; the drive-loss brake decides)
+_SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT | DriveFault.BUS_OFF
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
 TELEMETRY_STALE_S = 0.5  # wall time without a tick: telemetry goes stale-safe (a lockstep
@@ -138,6 +140,7 @@ class Vehicle:
         self.snaps: list[DriveSnapshot] = []  # this tick's drive snapshots, in node order
         self._drive_loss = DriveLossReaction()
         self._late = LateFrameWarner()
+        self._can_events = CanBusEvents()
         self.loop_healthy = True
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan,
                     "imu_rate_rad_s": math.nan, "imu_t_s": -math.inf}
@@ -233,8 +236,11 @@ class Vehicle:
         self._ticks += 1
         if self._ticks % self._telemetry_every == 0:
             self._telemetry = self._build_telemetry(health, snaps)
+            for severity, text in self._can_events.update(drives.bus_health()):
+                self._statustext(severity, text)
         if self._ticks % self._bus_poll_every == 0:
-            self.devices.drives.request_bus_voltage(LONG_AXIS_NODE)
+            drives.request_bus_voltage(LONG_AXIS_NODE)
+            drives.poll_bus_state()
 
     def _follow_rtk_events(self, health: EstimatorHealth) -> None:
         """A position reset moves the active mode's reference with the estimate; RTK resets,
@@ -270,8 +276,8 @@ class Vehicle:
                 velocity = 0.0
             self.raw["enc_pos_rad"], self.raw["enc_vel_rad_s"] = position, velocity
             t_m = t_s
-            if self._stamp_by_reception and drive.encoder_rx_time_s is not None:
-                t_m = t_s - max(0.0, drive.time_s - drive.encoder_rx_time_s)
+            if self._stamp_by_reception and drive.encoder_stamp_s is not None:
+                t_m = t_s - max(0.0, drive.time_s - drive.encoder_stamp_s)
             encoder = self.failures.encoder(position, velocity)
             if encoder is not None:
                 self.inputs.encoder(t_m, *encoder)

@@ -6,6 +6,10 @@ shuts the bus down afterwards. Frames are decoded with :mod:`onboard.protocols.o
 (the one copy of the layout). Reception never raises: unknown and malformed frames are counted.
 Commands return False (and count) when the bus refuses a frame; a command that must not reach
 the wire (non-finite torque, unconfigured node) raises :class:`~onboard.errors.CommandError`.
+Error frames are never decoded as data: they feed the bus health (:meth:`bus_health`; a
+bus-off is ``DriveFault.BUS_OFF`` on every node). An encoder sample is stamped when the frame
+reached the interface where the interface says so (``msg.timestamp``: the kernel's reception
+time on socketcan, the send time on python-can's ``virtual``), else by its reception here.
 
 Typical use::
 
@@ -29,6 +33,7 @@ from types import TracebackType
 
 import can
 
+from onboard.drivers.can_bus_health import BusHealthTracker, CanBusHealth, reports_state
 from onboard.drivers.drive_types import (
     DriveBusStats,
     DriveClientConfig,
@@ -38,12 +43,15 @@ from onboard.drivers.drive_types import (
 from onboard.drivers.rate import RateEstimator
 from onboard.errors import CommandError, DeviceError
 from onboard.protocols import odrive_can as oc
+from onboard.protocols.can_error_frame import BusState
 
 LOG = logging.getLogger(__name__)
 
 RECV_POLL_S = 0.1  # reader wake-up period (bounds close() latency)
 MAX_FRAMES_PER_READ = 64  # read_ready() returns after this many (the loop must get its tick)
 ERROR_BACKOFF_S = 0.1  # pause after a receive error, so a dead bus does not spin
+MAX_BUS_DELAY_S = 0.5  # a frame's bus timestamp older than this is not of this clock: ignored
+BUS_STAMP_TOLERANCE_S = 0.001  # a bus timestamp this far in the future is clock granularity
 
 
 def open_can_bus(interface: str | None, channel: str | int | None,
@@ -80,9 +88,10 @@ class _Node:
     __slots__ = (
         "axis_error", "axis_state", "bus_current_a", "bus_frames", "bus_rx_time_s",
         "bus_voltage_v", "clamped", "encoder_bus_time_s", "encoder_frames", "encoder_rate",
-        "encoder_rx_time_s", "heartbeat_frames", "heartbeat_rate", "heartbeat_rx_time_s",
-        "last_send_ok", "late_frames", "last_torque_nm", "malformed", "node_id", "pos_turns",
-        "procedure_result", "send_errors", "torque_commands", "trajectory_done", "vel_turns_s",
+        "encoder_rx_time_s", "encoder_stamp_s", "heartbeat_frames", "heartbeat_rate",
+        "heartbeat_rx_time_s", "last_send_ok", "late_frames", "last_torque_nm", "malformed",
+        "node_id", "pos_turns", "procedure_result", "send_errors", "torque_commands",
+        "trajectory_done", "vel_turns_s",
     )
 
     def __init__(self, node_id: int, window_s: float) -> None:
@@ -95,6 +104,7 @@ class _Node:
         self.vel_turns_s: float | None = None
         self.encoder_rx_time_s: float | None = None
         self.encoder_bus_time_s: float | None = None
+        self.encoder_stamp_s: float | None = None
         self.heartbeat_rx_time_s: float | None = None
         self.bus_voltage_v: float | None = None
         self.bus_current_a: float | None = None
@@ -115,20 +125,26 @@ class CanDriveClient:
     bus's :meth:`fileno` is readable, or pass :meth:`on_message_received` to a
     ``can.Notifier``. Every public method is thread-safe.
     ``time_fn`` stamps receptions and judges timeouts (monotonic seconds by default).
+    ``bus_time_fn`` is the clock of the interface's ``msg.timestamp`` (``time.time`` in
+    python-can); None: encoder samples are stamped by reception only (lockstep).
     """
 
     def __init__(self, bus: can.BusABC, config: DriveClientConfig | None = None, *,
-                 time_fn: Callable[[], float] = time.monotonic) -> None:
+                 time_fn: Callable[[], float] = time.monotonic,
+                 bus_time_fn: Callable[[], float] | None = time.time) -> None:
         self.bus = bus
         self.config = config or DriveClientConfig()
         self._time = time_fn
+        self._bus_time = bus_time_fn
+        self._health = BusHealthTracker(str(bus.channel_info))
+        self._bus_stamped = 0  # encoder frames stamped by the interface's timestamp
         # the per-tick paths (snapshot, torque) take the condition's lock directly: the same
         # lock, without Condition's Python-level __enter__/__exit__
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
         self._send_lock = threading.Lock()
         self._nodes = {n: _Node(n, self.config.rate_window_s) for n in self.config.nodes}
-        self._frames = self._unknown = self._malformed = self._error_frames = 0
+        self._frames = self._unknown = self._malformed = 0
         self._ignored = self._send_errors = self._receive_errors = 0
         self._other_nodes: set[int] = set()
         self._last_error: str | None = None
@@ -213,9 +229,10 @@ class CanDriveClient:
         now = self._time()
         with self._cond:
             self._frames += 1
-            if msg.is_error_frame:
-                self._error_frames += 1
+            if msg.is_error_frame:  # bus trouble, never a drive's data
+                self._health.on_error_frame(msg.arbitration_id, msg.data)
                 return
+            self._health.on_valid_frame()
             if msg.is_extended_id or msg.is_fd:
                 self._unknown += 1
                 return
@@ -248,6 +265,7 @@ class CanDriveClient:
                 node.late_frames += 1
             node.pos_turns, node.vel_turns_s = msg.pos_turns, msg.vel_turns_s
             node.encoder_rx_time_s, node.encoder_bus_time_s = now, bus_time_s
+            node.encoder_stamp_s = now - self._bus_delay_s(bus_time_s)
             node.encoder_frames += 1
             node.encoder_rate.add(now)
             self._cond.notify_all()
@@ -263,6 +281,36 @@ class CanDriveClient:
             node.bus_frames += 1
         else:  # host -> drive commands from another host, other Get_* answers
             self._ignored += 1
+
+    def _bus_delay_s(self, bus_time_s: float) -> float:
+        """How long a frame waited between the interface's timestamp and its reception here;
+        0 when the interface gives none of the ``bus_time_fn`` clock (a device's own clock,
+        a replayed log: the stamp is then implausible and reception time is used)."""
+        if self._bus_time is None or not bus_time_s:
+            return 0.0
+        delay = self._bus_time() - bus_time_s
+        if not -BUS_STAMP_TOLERANCE_S <= delay <= MAX_BUS_DELAY_S:
+            return 0.0
+        self._bus_stamped += 1
+        return max(0.0, delay)
+
+    def bus_health(self) -> CanBusHealth:
+        """The bus's state as its error frames and ``bus.state`` reported it."""
+        with self._lock:
+            return self._health.health()
+
+    def poll_bus_state(self) -> None:
+        """Read ``bus.state`` where the interface implements it (a driver call: call it
+        rarely, not every tick); error frames need no polling."""
+        if not reports_state(self.bus):
+            return
+        try:
+            state = self.bus.state
+        except Exception as exc:  # noqa: BLE001 - backends raise anything; never die
+            LOG.debug("CAN bus state of %s unreadable: %s", self.bus.channel_info, exc)
+            return
+        with self._lock:
+            self._health.on_python_can_state(state)
 
     # -- snapshots -------------------------------------------------------------------------
 
@@ -282,10 +330,10 @@ class CanDriveClient:
         with self._cond:
             return DriveBusStats(
                 frames=self._frames, unknown_frames=self._unknown,
-                malformed_frames=self._malformed, error_frames=self._error_frames,
+                malformed_frames=self._malformed, error_frames=self._health.error_frames,
                 ignored_frames=self._ignored, other_nodes=frozenset(self._other_nodes),
                 send_errors=self._send_errors, receive_errors=self._receive_errors,
-                last_error=self._last_error)
+                last_error=self._last_error, bus_stamped_frames=self._bus_stamped)
 
     def wait_for_encoder(self, node_id: int, timeout_s: float,
                          after_frames: int | None = None) -> DriveSnapshot | None:
@@ -349,6 +397,8 @@ class CanDriveClient:
             faults |= DriveFault.AXIS_ERROR
         if not n.last_send_ok:
             faults |= DriveFault.SEND_FAILED
+        if self._health.state is BusState.BUS_OFF:
+            faults |= DriveFault.BUS_OFF
         found = bool(n.encoder_frames or n.heartbeat_frames or n.bus_frames)
         return DriveSnapshot(  # positional, in field order: keywords cost twice the tuple
             n.node_id, now, found, n.axis_state, n.axis_error, n.procedure_result,
@@ -356,7 +406,8 @@ class CanDriveClient:
             n.encoder_bus_time_s, n.heartbeat_rx_time_s, n.bus_voltage_v, n.bus_current_a,
             n.bus_rx_time_s, n.encoder_frames, n.heartbeat_frames, n.bus_frames, n.malformed,
             n.send_errors, n.torque_commands, n.clamped, n.last_torque_nm,
-            n.encoder_rate.rate_hz(now), n.heartbeat_rate.rate_hz(now), faults, n.late_frames)
+            n.encoder_rate.rate_hz(now), n.heartbeat_rate.rate_hz(now), faults, n.late_frames,
+            n.encoder_stamp_s)
 
     # -- commands --------------------------------------------------------------------------
 

@@ -35,6 +35,7 @@ class DriveFault(IntFlag):
     ENCODER_TIMEOUT = 0x2  # no encoder estimate within encoder_timeout_s (or never)
     AXIS_ERROR = 0x4  # the last heartbeat reported axis_error != 0
     SEND_FAILED = 0x8  # the last command to this node could not be sent
+    BUS_OFF = 0x10  # the CAN controller is bus-off (error frame or bus.state): no frame flows
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +74,8 @@ class DriveSnapshot(NamedTuple):
 
     ``found``: any valid frame was ever received from the node. ``None`` fields: never received.
     ``encoder_bus_time_s`` is the bus backend's own frame timestamp (kernel time on socketcan).
+    ``encoder_stamp_s`` is when the last encoder frame reached the interface, on the ``time_s``
+    clock: its reception minus the wait the bus timestamp shows (the reception if none).
     A NamedTuple, not a frozen dataclass: built for every drive every tick, and a 26-field
     frozen dataclass costs ~6 us to construct against ~1 us for the tuple.
     """
@@ -105,6 +108,7 @@ class DriveSnapshot(NamedTuple):
     faults: DriveFault
     late_frames: int = 0
     """Encoder estimates received more than ``encoder_late_s`` after the previous one."""
+    encoder_stamp_s: float | None = None
 
     @property
     def healthy(self) -> bool:
@@ -150,3 +154,4 @@ class DriveBusStats:
     send_errors: int
     receive_errors: int
     last_error: str | None
+    bus_stamped_frames: int = 0  # encoder frames stamped by the interface's own timestamp

@@ -7,10 +7,12 @@ from typing import Any
 
 from onboard.config import VehicleConfig
 from onboard.device_watch import DeviceProbe, DevicesGone
+from onboard.drivers.can_bus_health import CanBusHealth
 from onboard.drivers.drive_types import DriveFault
 from onboard.estimation import EstimatorParams, PlanarEstimator
 from onboard.mavlink import telemetry as tm
 from onboard.mavlink.vehicle_api import MAV_STATE_CRITICAL, SensorHealth, Telemetry, stale_safe
+from onboard.protocols.can_error_frame import BusState
 from onboard.service import all_params
 from onboard.vehicle import TELEMETRY_STALE_S, Devices, Vehicle
 
@@ -27,6 +29,9 @@ class FakeDrives:
                                healthy=True, axis_error=0, bus_voltage_v=24.0,
                                bus_current_a=0.5, axis_state=None, heartbeat_frames=0,
                                faults=DriveFault.NONE, late_frames=0)
+
+    def bus_health(self) -> CanBusHealth:
+        return CanBusHealth("fake", BusState.ACTIVE, 0, 0, None, None, None)
 
     def __getattr__(self, name: str) -> Any:  # set_input_torque, set_axis_state, ...
         return lambda *args, **kwargs: True

@@ -9,10 +9,12 @@ from typing import Any
 import pytest
 
 from onboard.config import VehicleConfig
+from onboard.drivers.can_bus_health import CanBusHealth
 from onboard.drivers.drive_types import DriveFault
 from onboard.estimation import EstimatorParams, PlanarEstimator
 from onboard.mavlink.vehicle_api import ACCEPTED, DENIED, FAILED
 from onboard.modes import Mission, SpeedSegment
+from onboard.protocols.can_error_frame import BusState
 from onboard.service import all_params
 from onboard.vehicle import Devices, Vehicle
 
@@ -26,6 +28,7 @@ class FakeDrives:
         self.axis_state: Any = None
         self.heartbeats = 0
         self.config = SimpleNamespace(encoder_late_s=0.01)
+        self.bus_state = BusState.ACTIVE
 
     def snapshot(self, node: int) -> SimpleNamespace:
         faults = DriveFault.NONE if self.healthy else DriveFault.ENCODER_TIMEOUT
@@ -50,6 +53,12 @@ class FakeDrives:
 
     def request_bus_voltage(self, node: int) -> bool:
         return True
+
+    def bus_health(self) -> CanBusHealth:
+        return CanBusHealth("fake", self.bus_state, 0, 0, None, None, None)
+
+    def poll_bus_state(self) -> None:
+        pass
 
 
 def make_vehicle() -> tuple[Vehicle, FakeDrives, list[str]]:
