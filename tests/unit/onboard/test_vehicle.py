@@ -29,9 +29,10 @@ class FakeDrives:
         self.heartbeats = 0
         self.config = SimpleNamespace(encoder_late_s=0.01)
         self.bus_state = BusState.ACTIVE
+        self.lost_fault = DriveFault.ENCODER_TIMEOUT
 
     def snapshot(self, node: int) -> SimpleNamespace:
-        faults = DriveFault.NONE if self.healthy else DriveFault.ENCODER_TIMEOUT
+        faults = DriveFault.NONE if self.healthy else self.lost_fault
         return SimpleNamespace(encoder_frames=0, pos_rad=None, vel_rad_s=None, found=True,
                                healthy=self.healthy, axis_error=0, bus_voltage_v=24.0,
                                bus_current_a=0.5, axis_state=self.axis_state,
@@ -208,3 +209,20 @@ def test_given_a_lost_closed_loop_request_then_it_is_sent_again_then_disarm() ->
     vehicle.tick(0.01)
     assert not vehicle.armed
     assert "Failsafe: drive 0 not in closed loop: disarming" in texts
+
+
+def test_given_a_bus_off_while_armed_then_it_is_reported_and_handled_as_a_lost_drive() -> None:
+    vehicle, drives, texts = make_vehicle()
+    vehicle.arm(True, force=True)
+    drives.healthy, drives.lost_fault = False, DriveFault.BUS_OFF
+    drives.bus_state = BusState.BUS_OFF
+    for k in range(1, 21):
+        vehicle.tick(0.002 * k)
+    assert "CAN bus-off: drives unreachable" in texts
+    assert not any("drive 0 fault" in t for t in texts)  # lost (may come back), not failed
+    assert not vehicle.armed and drives.commands[-1] == ("torque", 0.0)
+    drives.healthy, drives.bus_state = True, BusState.ACTIVE
+    for k in range(21, 41):
+        vehicle.tick(0.002 * k)
+    assert "CAN bus error-active after bus-off" in texts
+    assert sum(t.startswith("CAN bus-off") for t in texts) == 1
