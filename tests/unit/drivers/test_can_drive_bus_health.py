@@ -89,6 +89,10 @@ class _StatefulBus(can.BusABC):
     def state(self) -> can.BusState:
         return self.reported
 
+    @state.setter
+    def state(self, new_state: can.BusState) -> None:
+        self.reported = new_state
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         pass
 
