@@ -10,6 +10,7 @@ import time
 from typing import Any
 
 import numpy as np
+import pytest
 
 SPEED_M_S = 1.0
 FAULT_S = 3.5
@@ -52,6 +53,7 @@ def test_given_the_gcs_goes_silent_then_the_vehicle_holds_and_stops(
     assert speed_end < 0.1
 
 
+@pytest.mark.builtin_hub
 def test_given_the_simulator_dies_then_it_reports_exits_1_and_a_restart_drives(
     rig: Any, faults: Any
 ) -> None:

@@ -1,4 +1,10 @@
-"""Process-level fixtures: ``spherepilot-sim serve`` as a subprocess, always cleaned up."""
+"""Process-level fixtures: ``spherepilot-sim serve`` as a subprocess, always cleaned up.
+
+The simulator's drives live on the bus ``$SPHEREPILOT_TEST_CAN`` names (``INTERFACE:CHANNEL``,
+e.g. ``socketcan:vcan0`` or ``spherepilot_vcan:127.0.0.1:29536``; the built-in hub when unset),
+except in tests marked ``builtin_hub`` (they are about the hub). A named bus that cannot be
+opened here skips the test with the reason (pytest ``-ra`` prints it).
+"""
 
 from __future__ import annotations
 
@@ -21,6 +27,50 @@ from pymavlink import mavutil
 import sim_bridge
 
 ROOT = Path(sim_bridge.__file__).resolve().parents[1]
+TEST_CAN_ENV = "SPHEREPILOT_TEST_CAN"
+
+
+def env_can_bus() -> tuple[str, str] | None:
+    """``(interface, channel)`` from ``$SPHEREPILOT_TEST_CAN``; None: the built-in hub."""
+    text = os.environ.get(TEST_CAN_ENV, "").strip()
+    if not text:
+        return None
+    interface, sep, channel = text.partition(":")
+    if not (sep and interface and channel):
+        raise pytest.UsageError(f"{TEST_CAN_ENV}={text!r}: expected INTERFACE:CHANNEL, "
+                                "e.g. socketcan:vcan0")
+    return interface, channel
+
+
+def kernel_can_missing(channel: str) -> str | None:
+    """Why the kernel CAN link ``channel`` cannot be used here (None: it can)."""
+    try:
+        socket.socket(socket.PF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except (OSError, AttributeError) as exc:
+        return (f"no kernel CAN on this machine (socket(PF_CAN): {exc}); on a Linux host "
+                f"with the vcan module run 'make vcan' (deploy/vcan-up.sh)")
+    link = Path("/sys/class/net") / channel
+    if not link.exists():
+        return f"no CAN link {channel} (create it: 'make vcan' or deploy/vcan-up.sh {channel})"
+    state = (link / "operstate").read_text().strip() if (link / "operstate").exists() else "?"
+    if state not in ("up", "unknown"):
+        return f"CAN link {channel} is {state}: 'sudo ip link set up {channel}'"
+    return None
+
+
+def can_bus_missing(interface: str, channel: str) -> str | None:
+    """Why python-can cannot open ``interface``/``channel`` here (None: it can)."""
+    if interface == "socketcan":
+        reason = kernel_can_missing(channel)
+        if reason is not None:
+            return reason
+    try:
+        import can
+
+        can.Bus(interface=interface, channel=channel).shutdown()
+    except Exception as exc:  # noqa: BLE001 - any backend's failure is a reason to skip
+        return f"CAN {interface} {channel} cannot be opened: {exc}"
+    return None
 
 
 class Served:
@@ -63,11 +113,13 @@ def pid_alive(pid: int) -> bool:
 
 
 class Tools:
-    """Helpers for tests that run the CLI themselves (importlib mode: no conftest import)."""
+    """Helpers for tests that run the CLI themselves (importlib mode: no conftest import):
+    ``command``, ``env``, ``pid_alive``, ``kernel_can_missing``."""
 
     env = staticmethod(child_env)
     command = staticmethod(serve_command)
     pid_alive = staticmethod(pid_alive)
+    kernel_can_missing = staticmethod(kernel_can_missing)
 
 
 @pytest.fixture
@@ -76,12 +128,25 @@ def tools() -> type[Tools]:
     return Tools
 
 
+def bus_args(request: pytest.FixtureRequest, args: tuple[str, ...]) -> tuple[str, ...]:
+    """The ``--can-*`` options for the environment's bus (skip if it cannot be opened)."""
+    named = env_can_bus()
+    if named is None or "--can-interface" in args or request.node.get_closest_marker(
+            "builtin_hub") is not None:
+        return ()
+    reason = can_bus_missing(*named)
+    if reason is not None:
+        pytest.skip(f"{TEST_CAN_ENV}={':'.join(named)}: {reason}")
+    return ("--can-interface", named[0], "--can-channel", named[1])
+
+
 @pytest.fixture
-def serve(tmp_path: Path) -> Iterator[Callable[..., Served]]:
+def serve(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Callable[..., Served]]:
     """``serve(*args)`` starts the simulator and waits for its endpoints line (10 s)."""
     started: list[Served] = []
 
     def start(*args: str, timeout_s: float = 15.0) -> Served:
+        args = (*args, *bus_args(request, args))
         err = tmp_path / f"serve-{len(started)}.stderr"
         with open(err, "wb") as err_fh:
             proc = subprocess.Popen(serve_command(*args), stdout=subprocess.PIPE, stderr=err_fh,
@@ -111,6 +176,30 @@ def serve(tmp_path: Path) -> Iterator[Callable[..., Served]]:
             s.proc.stdout.close()
         if isinstance(hub_pid, int) and pid_alive(hub_pid):
             os.kill(hub_pid, signal.SIGKILL)
+
+
+@pytest.fixture
+def vcan_hub() -> Iterator[str]:
+    """A standalone vcan hub process on a free loopback port; yields its channel."""
+    proc = subprocess.Popen([sys.executable, "-m", "sim_bridge.vcan", "--port", "0", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            stdin=subprocess.DEVNULL, env=child_env())
+    try:
+        assert proc.stdout is not None
+        ready, _, _ = select.select([proc.stdout], [], [], 15.0)
+        line = proc.stdout.readline() if ready else b""
+        if not line:
+            pytest.fail("the vcan hub did not print its channel")
+        yield str(json.loads(line)["channel"])
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        if proc.stdout is not None:
+            proc.stdout.close()
 
 
 # --- the onboard service against a simulator, with a pymavlink GCS ----------------------------

@@ -34,6 +34,7 @@ def wait_gone(pid: int, timeout_s: float = 5.0) -> bool:
     return False
 
 
+@pytest.mark.builtin_hub
 def test_endpoints_file_matches_the_stdout_line_and_the_schema(
         serve: Callable[..., Any], tmp_path: Path) -> None:
     (tmp_path / "ep").mkdir()
@@ -51,6 +52,7 @@ def test_endpoints_file_matches_the_stdout_line_and_the_schema(
     assert os.listdir(path.parent) == ["ep.json"]  # no temp file left beside it
 
 
+@pytest.mark.builtin_hub
 def test_sigterm_stops_cleanly_and_takes_the_hub_child_along(
         serve: Callable[..., Any], tmp_path: Path) -> None:
     path = tmp_path / "ep.json"
@@ -71,6 +73,7 @@ def test_sigint_stops_cleanly(serve: Callable[..., Any]) -> None:
     assert wait_gone(served.endpoints["hub_pid"])
 
 
+@pytest.mark.builtin_hub
 def test_a_killed_simulator_does_not_leave_its_hub_behind(serve: Callable[..., Any]) -> None:
     served = serve("--lockstep")
     served.stop(signal.SIGKILL)
