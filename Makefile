@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test soak bench fuzz lint venv clean mavproxy-check results fullstack-mc realtime-check
+.PHONY: demo test soak bench fuzz lint venv clean mavproxy-check results fullstack-mc realtime-check vcan
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -67,6 +67,12 @@ fullstack-mc: $(STAMP)
 mavproxy-check: $(STAMP)
 	$(BIN)/python -m pip install --quiet MAVProxy
 	$(BIN)/python -m pytest -q tests/integration/test_mavproxy.py
+
+# A SocketCAN vcan link for the simulator and the tests (root; fails with the reason where the
+# kernel has no vcan): then SPHEREPILOT_TEST_CAN=socketcan:$(VCAN) make test.
+VCAN ?= vcan0
+vcan:
+	sh deploy/vcan-up.sh $(VCAN)
 
 lint: $(STAMP)
 	$(BIN)/ruff check onboard ground sim_bridge tests bench
