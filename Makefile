@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test soak bench fuzz lint venv clean mavproxy-check results fullstack-mc realtime-check vcan
+.PHONY: demo test soak bench fuzz lint venv clean mavproxy-check results fullstack-mc realtime-check
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -71,6 +71,7 @@ mavproxy-check: $(STAMP)
 # A SocketCAN vcan link for the simulator and the tests (root; fails with the reason where the
 # kernel has no vcan): then SPHEREPILOT_TEST_CAN=socketcan:$(VCAN) make test.
 VCAN ?= vcan0
+.PHONY: vcan
 vcan:
 	sh deploy/vcan-up.sh $(VCAN)
 
