@@ -64,6 +64,9 @@ def fly_exp1(port: int, env: dict[str, str], err: Path) -> dict[str, Any]:
         check=False)
     assert result.returncode == 0, (result.stderr[-1500:], err.read_text()[-1500:])
     report: dict[str, Any] = json.loads(result.stdout)
+    stage2 = report.get("stage2", {})
+    print(f"exp 1: converged {report['converged']}, stage 2 ex_rmse {stage2.get('ex_rmse_m')} m, "
+          f"tau_max {report['tau_max_nm']} N m, wall {report.get('wall_s')} s")
     return report
 
 
