@@ -100,7 +100,7 @@ class DeviceConfig:
             can_doc = _table(can_doc, "can", where)
             channel = _get(can_doc, "can.channel", (str, int), where, required=True)
             can = CanConfig(_get(can_doc, "can.interface", str, where, required=True),
-                            str(channel))
+                            str(channel), _positive(can_doc, "can.bitrate", DEFAULT_BITRATE, where))
         drives = _drives(doc.get("drives", []), "drives", where) if can else ()
         rate = _get(doc, "rate_hz", (int, float), where)
         if rate is not None and not (math.isfinite(rate) and rate > 0):

@@ -101,6 +101,13 @@ def test_sim_endpoints(tmp_path: Path) -> None:
         sim_clock="lockstep", sim_rate_hz=500.0)
 
 
+def test_sim_endpoints_on_a_bus_with_a_bit_rate(tmp_path: Path) -> None:
+    path = tmp_path / "endpoints.json"
+    path.write_text(json.dumps({"can": {"interface": "pcan", "channel": "PCAN_USBBUS1",
+                                        "bitrate": 500000}, "drives": [0, 1]}))
+    assert DeviceConfig.from_sim_endpoints(path).can == CanConfig("pcan", "PCAN_USBBUS1", 500000)
+
+
 @pytest.mark.parametrize(("doc", "message"), [
     ("{", "is not valid JSON"),
     ("[]", "the document must be a table"),
