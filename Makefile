@@ -73,6 +73,13 @@ mavproxy-check: $(STAMP)
 	$(BIN)/python -m pip install --quiet MAVProxy
 	$(BIN)/python -m pytest -q tests/integration/test_mavproxy.py
 
+# A SocketCAN vcan link for the simulator and the tests (root; fails with the reason where the
+# kernel has no vcan): then SPHEREPILOT_TEST_CAN=socketcan:$(VCAN) make test.
+VCAN ?= vcan0
+.PHONY: vcan
+vcan:
+	sh deploy/vcan-up.sh $(VCAN)
+
 lint: $(STAMP)
 	$(BIN)/ruff check onboard ground sim_bridge tests bench
 	$(BIN)/mypy
