@@ -9,52 +9,14 @@ from typing import Any
 from ground.cli_common import emit, finite
 from ground.errors import GcsError, InputError
 from ground.run_command import open_catalog
-from ground.run_traces import (
-    plot_traced_run,
-    run_experiment,
-    run_profile,
-    run_tlog,
-    traced_run,
-)
-from ground.runlog import Run, RunCatalog, RunLogError
-
-
-def _show(catalog: RunCatalog, run_id: str) -> Run:
-    try:
-        return catalog.show(run_id)
-    except RunLogError as exc:
-        raise InputError(str(exc)) from exc
-
-
-def _report(run: Run) -> dict[str, Any]:
-    """The stored indicators, else computed from the tlog (e.g. an aborted run)."""
-    if run.indicators:
-        return dict(run.indicators)
-    from ground.analysis.profile_metrics import profile_indicators
-    from ground.analysis.telemetry import TelemetryError, telemetry_indicators
-
-    profile = run_profile(run)
-    try:
-        if profile is not None:
-            report = profile_indicators(run_tlog(run), profile.segments, profile=profile.to_json(),
-                                        controller=run.controller or "",
-                                        sysid=run.vehicle_sysid)
-        else:
-            report = telemetry_indicators(run_tlog(run), run_experiment(run),
-                                          controller=run.controller, sysid=run.vehicle_sysid)
-    except TelemetryError as exc:
-        raise GcsError(f"run {run.id}: no indicators from its tlog: {exc}") from exc
-    report["run_id"], report["tlog"] = run.id, str(run.tlog)
-    return report
+from ground.run_traces import plot_traced_run, run_tlog
+from ground.run_views import export_run_csv, find_run, run_report, run_rows
+from ground.runlog import Run
 
 
 def list_runs(args: argparse.Namespace) -> int:
     with open_catalog(args) as catalog:
-        runs = catalog.list(args.limit)
-    rows = [{"id": r.id, "started": r.started, "ended": r.ended, "experiment": r.experiment,
-             "controller": r.controller, "outcome": r.outcome,
-             "converged": (r.indicators or {}).get("converged"),
-             "tlog": None if r.tlog is None else str(r.tlog)} for r in runs]
+        rows = run_rows(catalog.list(args.limit))
     lines = [f"{'id':<22} {'started':<25} {'exp':>3}  {'controller':<10} outcome"]
     lines += [f"{r['id']:<22} {r['started']:<25} {r['experiment'] or 'prf'!s:>3}  "
               f"{r['controller'] or '?':<10} {r['outcome']}" for r in rows]
@@ -64,7 +26,7 @@ def list_runs(args: argparse.Namespace) -> int:
 
 def show_run(args: argparse.Namespace) -> int:
     with open_catalog(args) as catalog:
-        run = _show(catalog, args.run)
+        run = find_run(catalog, args.run)
     doc = run.to_json()
     human = "\n".join([
         f"run        {run.id}", f"started    {run.started}", f"ended      {run.ended or '-'}",
@@ -89,8 +51,8 @@ def report_run(args: argparse.Namespace) -> int:
     from ground.run_command import format_report
 
     with open_catalog(args) as catalog:
-        run = _show(catalog, args.run)
-    report = _report(run)
+        run = find_run(catalog, args.run)
+    report = run_report(run)
     truth_log = args.truth_log or _first(run, "truth")
     if truth_log is not None and (args.truth_log or "truth" not in report):
         if report.get("segments") is not None or run.experiment not in (1, 2, 3):
@@ -103,14 +65,9 @@ def report_run(args: argparse.Namespace) -> int:
 
 
 def export_run(args: argparse.Namespace) -> int:
-    from ground.analysis.telemetry import TelemetryError, export_csv
-
     with open_catalog(args) as catalog:
-        run = _show(catalog, args.run)
-        try:
-            out = export_csv(traced_run(run), args.csv)
-        except TelemetryError as exc:
-            raise GcsError(f"run {run.id}: cannot export: {exc}") from exc
+        run = find_run(catalog, args.run)
+        out = export_run_csv(run, Path(args.csv))
         catalog.attach(run.id, "export", out)
     emit(args, {"run_id": run.id, "csv": str(out)}, f"wrote {out}")
     return 0
@@ -120,7 +77,7 @@ def plot_run(args: argparse.Namespace) -> int:
     from ground.analysis.telemetry import TelemetryError
 
     with open_catalog(args) as catalog:
-        run = _show(catalog, args.run)
+        run = find_run(catalog, args.run)
         tlog = run_tlog(run)
         out = Path(args.out) if args.out else tlog.with_suffix(".png")
         try:
@@ -136,7 +93,7 @@ def compare_runs(args: argparse.Namespace) -> int:
     from ground.analysis.telemetry import compare, compare_table
 
     with open_catalog(args) as catalog:
-        reports = [_report(_show(catalog, r)) for r in args.runs]
+        reports = [run_report(find_run(catalog, r)) for r in args.runs]
     emit(args, finite({"runs": args.runs, "rows": compare(reports)}), compare_table(reports))
     return 0
 

@@ -85,7 +85,8 @@ def parse_speed(text: str) -> float:
 
 def _expect(reply: CommandReply, what: str, link: Link) -> CommandReply:
     if not reply.accepted:
-        raise RefusedError(f"{what} refused: {reply.reason}{_signing_hint(reply, link)}")
+        raise RefusedError(f"{what} refused: {reply.reason}{_signing_hint(reply, link)}",
+                           reply)
     return reply
 
 
@@ -123,7 +124,8 @@ def change_speed(link: Link, speed_m_s: float) -> CommandReply:
     return _expect(reply, f"speed {speed_m_s:g}", link)
 
 
-def stop(link: Link) -> None:
-    """HOLD at once, then speed 0 (so a later GUIDED does not resume the old speed)."""
-    set_mode(link, ModeRequest(name="HOLD"))
-    change_speed(link, 0.0)
+def stop(link: Link) -> tuple[CommandReply, CommandReply]:
+    """HOLD at once, then speed 0 (so a later GUIDED does not resume the old speed); returns
+    both answers."""
+    hold, _number, _label = set_mode(link, ModeRequest(name="HOLD"))
+    return hold, change_speed(link, 0.0)

@@ -112,9 +112,11 @@ def _tail(path: Path, n: int = 600) -> str:
 
 
 @contextlib.contextmanager
-def demo_stack(workdir: Path, realtime: bool, seed: int = 0) -> Iterator[Stack]:
-    """Start the simulator (writing its truth log) and the onboard service; yield the
-    :class:`Stack`; stop everything (so both logs are closed when this exits)."""
+def demo_stack(workdir: Path, realtime: bool, seed: int = 0,
+               speedup: float | None = None) -> Iterator[Stack]:
+    """Start the simulator (writing its truth log; lockstep at most ``speedup`` times real
+    time when given) and the onboard service; yield the :class:`Stack`; stop everything (so
+    both logs are closed when this exits)."""
     procs: list[subprocess.Popen[bytes]] = []
     hub_pids: list[int] = []
     endpoints = workdir / "endpoints.json"
@@ -126,7 +128,8 @@ def demo_stack(workdir: Path, realtime: bool, seed: int = 0) -> Iterator[Stack]:
                 [sys.executable, "-m", "sim_bridge.cli", "serve",
                  "--realtime" if realtime else "--lockstep", "--course", "paper",
                  "--seed", str(seed), "--endpoints", str(endpoints),
-                 "--truth-log", str(truth_log)],
+                 "--truth-log", str(truth_log),
+                 *([] if speedup is None or realtime else ["--speedup", f"{speedup:g}"])],
                 stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL)
         procs.append(serve)
         assert serve.stdout is not None

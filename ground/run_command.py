@@ -22,6 +22,7 @@ import argparse
 import contextlib
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -55,6 +56,10 @@ TAIL_S = 0.5  # keep logging this long after the disarm (last heartbeats, texts)
 
 class StageError(GcsError):
     """A step of the run failed (the message says which)."""
+
+
+class RunAbortedError(GcsError):
+    """The run was stopped by the operator before it ended (recorded ``aborted``)."""
 
 
 def catalog_path(args: argparse.Namespace) -> Path:
@@ -111,7 +116,9 @@ def _arm_when_ready(link: Link) -> int:
         link.pump(ARM_RETRY_S)
 
 
-def _set_rates(link: Link) -> dict[str, float]:
+def raise_stream_rates(link: Link) -> dict[str, float]:
+    """Ask for position, attitude and the controller internals at STREAM_RATE_HZ; returns the
+    streams the vehicle accepted."""
     interval_us = 1e6 / STREAM_RATE_HZ
     rates: dict[str, float] = {}
     for name, msg_id in FAST_STREAMS.items():
@@ -124,9 +131,10 @@ def _set_rates(link: Link) -> dict[str, float]:
     return rates
 
 
-def _wait_mission(link: Link, duration_s: float) -> str:
+def _wait_mission(link: Link, duration_s: float, abort: threading.Event | None = None) -> str:
     """Until the vehicle leaves AUTO (or disarms) or ``duration_s`` + margin of vehicle time
-    passed since AUTO began; progress on stderr. Returns why it stopped waiting."""
+    passed since AUTO began; progress on stderr. Returns why it stopped waiting (RunAbortedError
+    once ``abort`` is set)."""
     start_boot_s: float | None = None
     wall_deadline = time.monotonic() + 3.0 * duration_s + 30.0  # a frozen vehicle clock
     next_note = 0.0
@@ -135,7 +143,9 @@ def _wait_mission(link: Link, duration_s: float) -> str:
     while True:
         if time.monotonic() > wall_deadline:
             raise NoReplyError(f"the mission did not end within {3 * duration_s + 30:g} s")
-        msg = link.recv(0.5)
+        if abort is not None and abort.is_set():
+            raise RunAbortedError("the run was stopped by the operator")
+        msg = link.recv(0.1 if abort is not None else 0.5)
         if msg is None or not link.from_vehicle(msg):
             continue
         mtype = msg.get_type()
@@ -217,9 +227,11 @@ def _profile_plan(profile: Profile) -> _Plan:
 def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, controller: str | None,
                 *, profile: Profile | None = None,
                 extra_parameters: dict[str, Any] | None = None,
-                param_values: Mapping[str, float] | None = None) -> dict[str, Any]:
+                param_values: Mapping[str, float] | None = None,
+                abort: threading.Event | None = None) -> dict[str, Any]:
     """The whole run on an open link: the paper's ``experiment`` or, instead, a speed
-    ``profile``; ``param_values`` (e.g. a gains file's) are set before ``CTL_TYPE``. Returns
+    ``profile``; ``param_values`` (e.g. a gains file's) are set before ``CTL_TYPE``. Setting
+    ``abort`` stops the run (HOLD, disarm, recorded ``aborted``, RunAbortedError raised). Returns
     the indicator report (+ run_id, tlog)."""
     from ground.analysis.telemetry import TelemetryError
 
@@ -259,13 +271,13 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
     outcome = "failed"
     report: dict[str, Any] | None = None
     try:
-        rates = _set_rates(link)
+        rates = raise_stream_rates(link)
         MissionClient(link).upload(plan.items)
         say(f"mission uploaded ({len(plan.items)} items); arming")
         _arm_when_ready(link)
         commands.set_mode(link, commands.ModeRequest(name="AUTO"))
         say("armed, AUTO: running")
-        why = _wait_mission(link, plan.wait_s)
+        why = _wait_mission(link, plan.wait_s, abort)
         say(f"mission over ({why}): HOLD, disarm")
         commands.set_mode(link, commands.ModeRequest(name="HOLD"))
         if _is_armed(link.last_heartbeat()):
@@ -289,7 +301,7 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
             report["ended_early"] = (f"the vehicle ended the {plan.word} at t = "
                                      f"{left if left is None else round(left, 2)} s: {cause}")
         outcome = "complete" if complete else "failed"
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RunAbortedError):
         outcome = "aborted"
         say("interrupted: HOLD, disarm")
         _safe_stop(link)

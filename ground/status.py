@@ -146,6 +146,12 @@ def status_document(link: Link, cache: TelemetryCache,
     }
 
 
+def current_status(link: Link, cache: TelemetryCache) -> dict[str, Any]:
+    """The document of ``status --json`` (and ``GET /api/status``) from what ``cache`` holds,
+    with the vehicle's recent STATUSTEXTs."""
+    return status_document(link, cache, link.texts.since(0, sysid=link.vehicle.sysid))
+
+
 def _num(value: float | None, fmt: str, unit: str) -> str:
     return "?" if value is None else f"{value:{fmt}} {unit}".rstrip()
 
