@@ -22,6 +22,7 @@ from ground import cli_logs, cli_params, commands, demo_command, fullstack_mc, k
 from ground.cli_common import PROG, add_json, add_link_options, emit, vehicle_link
 from ground.errors import EXIT_USAGE, GcsError, InputError
 from ground.profile import Profile, ProfileError, load_profile
+from ground.web.command import add_web, add_web_options
 
 EXIT_OK = 0
 WATCH_PERIOD_S = 1.0
@@ -60,7 +61,7 @@ def _add_status(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 def _status(args: argparse.Namespace) -> int:
-    from ground.status import TelemetryCache, collect, format_status, status_document
+    from ground.status import TelemetryCache, collect, current_status, format_status
 
     if args.watch and args.json:
         raise InputError("--watch and --json do not combine (--json prints one document)")
@@ -69,13 +70,13 @@ def _status(args: argparse.Namespace) -> int:
         link.add_listener(cache)
         collect(link, cache)
         if not args.watch:
-            doc = status_document(link, cache, link.texts.since(0, sysid=link.vehicle.sysid))
+            doc = current_status(link, cache)
             emit(args, doc, format_status(doc))
             return EXIT_OK
         clear = _CLEAR if sys.stdout.isatty() else "\n"
         try:
             while True:
-                doc = status_document(link, cache, link.texts.since(0, sysid=link.vehicle.sysid))
+                doc = current_status(link, cache)
                 print(clear + format_status(doc), flush=True)
                 link.pump(WATCH_PERIOD_S)
         except KeyboardInterrupt:
@@ -270,6 +271,10 @@ def _add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
                    help="set the controller's gains first: a TOML gains file (e.g. "
                         "docs/gains/pid.toml, converted by spherepilot-sim tune --convert) or "
                         "a .parm file (default: the vehicle's parameters)")
+    p.add_argument("--web", action="store_true",
+                   help="instead of one run: keep the stack up and serve the browser ground "
+                        "station on it (lockstep at real time) until Ctrl-C")
+    add_web_options(p)
     p.set_defaults(handler=demo_command.demo_handler)
 
 
@@ -277,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = _Parser(prog=PROG, description="SpherePilot ground station over MAVLink 2: "
                      "status, arm, mode, speed, stop, params, run, logs, demo, fullstack-mc, "
-                     "keygen")
+                     "keygen, web")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     add_link_options(parser, top=True)
     add_json(parser, top=True)
@@ -295,6 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     fullstack_mc.add_fullstack_mc(sub, _subcommand)
     keygen.add_keygen(sub, add_json)
+    add_web(sub, _subcommand)
     return parser
 
 

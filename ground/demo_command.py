@@ -253,6 +253,10 @@ def demo_handler(args: argparse.Namespace) -> int:
     from ground.run_traces import plot_traced_run
 
     check_controller(args)
+    if getattr(args, "web", False):
+        from ground.web.command import web_demo
+
+        return web_demo(args)
     profile = getattr(args, "profile", None)
     experiment = None if profile is not None else args.exp
     gains = getattr(args, "gains", None)
