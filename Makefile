@@ -4,7 +4,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test wheel-check soak bench fuzz lint venv clean mavproxy-check results fullstack-mc realtime-check
+.PHONY: demo test wheel-check soak bench fuzz lint venv clean mavproxy-check results fullstack-mc \
+	realtime-check browser web-demo
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +29,18 @@ test: $(STAMP)
 # run the three programs and one desk experiment from an empty folder (.ci/wheel-check; CI runs it).
 wheel-check: $(STAMP)
 	PYTHON=$(PYTHON) VENV_PYTHON=$(BIN)/python .ci/wheel-check
+
+# Debian's chromium for the browser test (tests/integration/test_web_browser.py installs it
+# the same way when it runs as root and finds none).
+browser:
+	command -v chromium >/dev/null || { apt-get update -q && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends chromium; }
+
+# The browser ground station on the simulated stack (lockstep at real time, the paper's
+# course): open the printed address, arm, fly experiment 1, browse the runs; Ctrl-C stops all.
+WEB_PORT ?= 8080
+web-demo: $(STAMP)
+	$(BIN)/spherepilot-gcs demo --web --port $(WEB_PORT)
 
 # The simulated-hour soak (tests/faults/test_soak.py): SOAK_SIM_S=7200 make soak for two hours.
 soak: $(STAMP)

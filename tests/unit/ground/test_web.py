@@ -169,3 +169,17 @@ def test_given_the_page_then_it_carries_the_csrf_token_and_the_vendored_chart_li
     lib = client.get("/static/vendor/uPlot.iife.min.js")
     assert lib.status_code == 200 and "uPlot" in lib.text[:2000]
     assert "MIT" in client.get("/static/vendor/uPlot.LICENSE").text
+
+
+def test_given_the_package_data_patterns_then_every_static_file_is_in_the_wheel() -> None:
+    import fnmatch
+    import tomllib
+
+    root = Path(__file__).resolve().parents[3]
+    patterns = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "package-data"]["ground.web"]
+    static = root / "ground" / "web"
+    files = [p.relative_to(static).as_posix() for p in (static / "static").rglob("*")
+             if p.is_file()]
+    assert "static/vendor/uPlot.iife.min.js" in files
+    assert [f for f in files if not any(fnmatch.fnmatchcase(f, pat) for pat in patterns)] == []
