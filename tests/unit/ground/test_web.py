@@ -86,9 +86,10 @@ def web(fake_vehicle: Factory, tmp_path: Path) -> Iterator[Callable[[], tuple[Te
     """``web()`` -> (client, fake vehicle, session): the app on a started fake vehicle."""
     sessions: list[VehicleSession] = []
 
-    def start() -> tuple[TestClient, Any, VehicleSession]:
-        vehicle = fake_vehicle().start()
-        options = LinkOptions(master=f"udpin:127.0.0.1:{vehicle.gcs[1]}", timeout_s=3.0)
+    def start(key: bytes | None = None) -> tuple[TestClient, Any, VehicleSession]:
+        vehicle = fake_vehicle(key=key).start()
+        options = LinkOptions(master=f"udpin:127.0.0.1:{vehicle.gcs[1]}", timeout_s=3.0,
+                              signing_key=key)
         session = VehicleSession(options, tmp_path / "runs.sqlite")
         sessions.append(session)
         policy = AccessPolicy.for_bind("127.0.0.1", PORT)
@@ -148,6 +149,36 @@ def test_given_a_refused_arm_then_the_answer_has_the_ack_and_its_text(
                                "attempts": 1}]
     sent = [m for m in vehicle.of_type("COMMAND_LONG") if m.command == 400]
     assert [m.param1 for m in sent][-1] == 1.0
+
+
+def test_given_a_signing_key_then_the_page_signs_what_it_sends(web: Callable[..., Any]) -> None:
+    key = bytes(range(32))
+    client, vehicle, _session = web(key)
+    assert client.get("/api/meta").json()["link"]["signing"] is True
+    assert client.get("/api/status").json()["vehicle"]["signed"] is True
+    assert client.post("/api/arm", json={}).json()["ok"] is True
+    frames = [f for m, f in zip(vehicle.received, vehicle.raw_frames, strict=True)
+              if m.get_type() == "COMMAND_LONG"]
+    assert frames and all(f[2] & 0x01 for f in frames)  # MAVLINK_IFLAG_SIGNED
+
+
+def test_given_a_flying_run_then_stop_aborts_it_in_the_catalog(web: Callable[..., Any],
+                                                               tmp_path: Path) -> None:
+    client, vehicle, session = web()
+    started = client.post("/api/run", json={"experiment": 1, "controller": "pid"})
+    assert started.status_code == 202 and started.json()["run"]["state"] == "running"
+    deadline = time.monotonic() + 20.0
+    while not [m for m in vehicle.of_type("COMMAND_LONG") if m.command == 176 and
+               m.param2 == 10] and time.monotonic() < deadline:
+        time.sleep(0.05)  # until the run asked for AUTO
+    assert client.post("/api/arm", json={}).status_code == 409  # busy: stop it first
+    stopped = client.post("/api/stop", json={}).json()
+    assert stopped["ok"] is True and len(stopped["acks"]) == 2
+    assert session.run_state()["outcome"] == "aborted"
+    with RunCatalog(tmp_path / "runs.sqlite") as catalog:
+        (run,) = catalog.list()
+    assert (run.outcome, run.controller, run.parameters["source"]) == ("aborted", "pid", "web")
+    assert vehicle.params["CTL_TYPE"] == 3.0 and len(vehicle.mission) == 2
 
 
 def test_given_bad_input_then_400_and_nothing_sent(web: Callable[..., Any]) -> None:
