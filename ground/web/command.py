@@ -17,7 +17,7 @@ from typing import Any
 
 from ground.cli_common import PROG, link_options
 from ground.errors import GcsError, InputError
-from ground.link import LinkOptions
+from ground.link import Link, LinkOptions
 
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8080
 COURSES = ("paper", "flat")
@@ -88,12 +88,17 @@ def serve_web(options: LinkOptions, catalog_path: Path, host: str, port: int, *,
 
     if not 0 <= port <= 65535:
         raise InputError(f"--port must be 0-65535, not {port}")
-    sock = _bind(host, port)
+    link = Link(options)  # a bad --master or a busy port fails here, with one line
+    try:
+        sock = _bind(host, port)
+    except BaseException:
+        link.close()
+        raise
     bound = int(sock.getsockname()[1])
     policy = AccessPolicy.for_bind(host, bound)
     shown = f"[{host}]" if ":" in host else host
     url = f"http://{shown}:{bound}/" + ("" if policy.token is None else f"?token={policy.token}")
-    session = VehicleSession(options, catalog_path)
+    session = VehicleSession(link, catalog_path)
     app = WebGroundStation(session, policy, _features(course)).app()
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off",
                                            timeout_graceful_shutdown=2))

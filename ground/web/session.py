@@ -20,7 +20,6 @@ from ground.status import TelemetryCache, collect, current_status
 from ground.web.live import LiveRecorder
 
 PUMP_S = 0.05
-RECONNECT_S = 1.0
 LINK_LOST_S = 3.0  # no vehicle heartbeat for this long: the page says the link is lost
 Action = Callable[[Link], Any]
 
@@ -30,14 +29,16 @@ class BusyError(GcsError):
 
 
 class VehicleSession:
-    """Connects with ``options`` (retrying until a vehicle answers), then serves actions.
+    """Over an open ``link`` (``Link(options)``: a bad URL or a busy port fails before the
+    server starts), waits for a vehicle (as long as it takes), then serves actions.
 
     ``catalog_path`` is where runs started from the page are logged (the catalog of
-    ``logs list``). Use :meth:`start` and :meth:`close`."""
+    ``logs list``). Use :meth:`start` and :meth:`close` (which closes the link)."""
 
-    def __init__(self, options: LinkOptions, catalog_path: Path) -> None:
-        self.options = options
+    def __init__(self, link: Link, catalog_path: Path) -> None:
+        self.options: LinkOptions = link.options
         self.catalog_path = catalog_path
+        self._opened = link
         self.abort_run = threading.Event()
         self._jobs: queue.Queue[tuple[Action, Future[Any]]] = queue.Queue()
         self._closed = threading.Event()
@@ -55,7 +56,10 @@ class VehicleSession:
         """Stop a flying run, end the worker, close the link."""
         self.abort_run.set()
         self._closed.set()
-        self._thread.join(timeout=30.0)
+        if self._thread.ident is None:  # never started: the worker will not close it
+            self._opened.close()
+        else:
+            self._thread.join(timeout=30.0)
 
     # --- what the pages read -----------------------------------------------------------------
     @property
@@ -122,26 +126,23 @@ class VehicleSession:
         self._jobs.put((job, Future()))
 
     # --- the worker --------------------------------------------------------------------------
-    def _connect(self) -> Link | None:
+    def _discover(self, link: Link) -> bool:
+        """Wait for the vehicle's heartbeat until found (True) or closed (False)."""
         while not self._closed.is_set():
             try:
-                link = Link.connect(self.options)
+                link.discover()
             except NoVehicleError as exc:
                 self._last_error = exc.message
                 continue
-            except GcsError as exc:
-                self._last_error = exc.message
-                self._closed.wait(RECONNECT_S)
-                continue
             self._last_error = ""
-            return link
-        return None
+            return True
+        return False
 
     def _work(self) -> None:
-        link = self._connect()
-        if link is None:
-            return
+        link = self._opened
         try:
+            if not self._discover(link):
+                return
             cache, live = TelemetryCache(link), LiveRecorder(link)
             link.add_listener(cache)
             link.add_listener(live)

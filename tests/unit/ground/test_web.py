@@ -19,7 +19,7 @@ from starlette.testclient import TestClient  # noqa: E402
 
 from ground.cli import main  # noqa: E402
 from ground.errors import InputError  # noqa: E402
-from ground.link import LinkOptions  # noqa: E402
+from ground.link import Link, LinkOptions  # noqa: E402
 from ground.runlog import RunCatalog  # noqa: E402
 from ground.web import command  # noqa: E402
 from ground.web.app import WebGroundStation  # noqa: E402
@@ -74,6 +74,14 @@ def test_given_a_post_then_it_needs_this_origin_and_the_csrf_token() -> None:
                                      "X-CSRF-Token": policy.csrf_token}).text == "hello"
 
 
+def test_given_a_bad_master_then_web_fails_at_once_with_one_line(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code = main(["--master", "nosuchscheme:1.2.3", "web", "--port", "0",
+                 "--catalog", str(tmp_path / "runs.sqlite")])
+    err = capsys.readouterr().err
+    assert code in (1, 2) and err.count("\n") == 1 and "nosuchscheme" in err
+
+
 def test_given_no_web_extra_then_a_clear_install_hint(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(command, "find_spec", lambda _name: None)
     with pytest.raises(InputError, match=r"pip install 'spherepilot\[web\]'"):
@@ -90,7 +98,7 @@ def web(fake_vehicle: Factory, tmp_path: Path) -> Iterator[Callable[[], tuple[Te
         vehicle = fake_vehicle(key=key).start()
         options = LinkOptions(master=f"udpin:127.0.0.1:{vehicle.gcs[1]}", timeout_s=3.0,
                               signing_key=key)
-        session = VehicleSession(options, tmp_path / "runs.sqlite")
+        session = VehicleSession(Link(options), tmp_path / "runs.sqlite")
         sessions.append(session)
         policy = AccessPolicy.for_bind("127.0.0.1", PORT)
         app = WebGroundStation(session, policy, {"D1": 45.0}).app()
