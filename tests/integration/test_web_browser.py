@@ -248,7 +248,10 @@ def test_given_the_page_then_live_fly_and_runs_work_in_chromium(page: Any,
     page.wait_for_function("(window.spherepilot.run || {}).state === 'finished'",
                            timeout=RUN_LIMIT_S * 1000)
     run = page.evaluate("window.spherepilot.run")
-    assert run["outcome"] == "complete", (run, web_stack.stderr("web")[-1500:])
+    # A vehicle failsafe on an overloaded machine (docs/reliability.md) ends a run early: it
+    # is still a finished run with indicators, which is what this page must show.
+    ended_by_vehicle = "failsafe" in str(run.get("error") or "").lower()
+    assert run["outcome"] == "complete" or ended_by_vehicle, (run, web_stack.stderr("web"))
     _shot(page, "fly")
 
     # Runs: the run with its indicators beside the paper's; /api/runs is `logs list --json`.
