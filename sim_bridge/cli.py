@@ -45,15 +45,16 @@ class UsageError(Exception):
     """Bad input: reported as one line, exit status 2."""
 
 
-def _parse_setting(text: str) -> tuple[str, object]:
+def _parse_setting(controller: str, text: str) -> tuple[str, object]:
+    """``--set NAME=VALUE`` as ``(name, value of the field's type)``; the value is checked (range
+    of its onboard parameter) when the controller is built."""
+    from onboard.control.setting_check import setting_from_text
+
     key, sep, raw = text.partition("=")
+    key = key.strip()
     if not sep or not key:
         raise UsageError(f"--set expects NAME=VALUE, got {text!r}")
-    try:
-        value: object = json.loads(raw)
-    except json.JSONDecodeError:
-        value = raw
-    return key.strip(), value
+    return key, setting_from_text(controller, key, raw)
 
 
 def _experiment(args: argparse.Namespace) -> int:
@@ -79,7 +80,7 @@ def _experiment(args: argparse.Namespace) -> int:
         if controller_name != "fai-hsmc":
             raise UsageError("--fractional applies to the fai-hsmc controller only")
         settings["fractional"] = args.fractional
-    settings.update(_parse_setting(item) for item in args.set)
+    settings.update(_parse_setting(controller_name, item) for item in args.set)
     controller = make_controller(
         controller_name, preset=preset, settings=settings, gravity_factor=args.gravity_factor
     )
@@ -140,7 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--hold", type=float, default=1.0, help="convergence hold time (s)")
     exp.add_argument(
         "--set", action="append", default=[], metavar="NAME=VALUE",
-        help="override one gain or variant field (repeatable), e.g. --set k1=0.8",
+        help="override one gain or variant field (repeatable), e.g. --set k1=0.8; checked "
+             "against the range of its onboard parameter",
     )
     exp.set_defaults(handler=_experiment)
     add_serve_parser(sub)

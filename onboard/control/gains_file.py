@@ -6,8 +6,12 @@
     k1 = 0.8
     [variant]                    # F-AIHSMC only: variant fields, e.g. fractional = "oustaloup"
 
-Written by ``spherepilot-sim tune``; read by ``experiment --gains FILE`` and, later, the
-onboard parameter set.
+Written by ``spherepilot-sim tune``; read by ``experiment --gains FILE``, ``compare``,
+``ablate`` and ``tune --convert`` (to an onboard parameter file). Every value is checked when the
+file is read, against the range of its onboard parameter
+(:func:`onboard.control.setting_check.checked_settings`): a string, an array, a table or a
+boolean where a number belongs, NaN, an infinity or an out-of-range number is refused with one
+line naming the file, the setting, the value and the allowed range.
 """
 
 from __future__ import annotations
@@ -17,7 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from onboard.control.registry import ControllerConfigError
+from onboard.control.setting_check import checked_settings
+from onboard.control.setting_table import ControllerConfigError
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,7 +35,8 @@ class GainsFile:
 
 
 def load_gains_file(path: str | Path) -> GainsFile:
-    """Parse a gains file; raises :class:`ControllerConfigError` naming the file and the fault."""
+    """Parse and check a gains file; raises :class:`ControllerConfigError` naming the file and
+    the fault."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -54,7 +60,14 @@ def load_gains_file(path: str | Path) -> GainsFile:
             raise ControllerConfigError(f"gains file {path}: [{table}] must be a table")
         for key, value in section.items():
             settings[key] = _frozen(value)
-    return GainsFile(controller, str(data.get("preset", "default")), settings)
+    preset = data.get("preset", "default")
+    if not isinstance(preset, str):
+        raise ControllerConfigError(f"gains file {path}: 'preset' must be a string")
+    try:
+        settings = checked_settings(controller, settings, preset)
+    except ControllerConfigError as exc:
+        raise ControllerConfigError(f"gains file {path}: {exc}") from None
+    return GainsFile(controller, preset, settings)
 
 
 def _frozen(value: Any) -> Any:

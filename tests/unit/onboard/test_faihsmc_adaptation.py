@@ -64,8 +64,9 @@ def test_given_a_variant_that_does_not_exist_then_it_is_refused(bad: dict[str, o
 
 
 @pytest.mark.parametrize(("settings", "match"), [
-    ({"k1": "abc"}, "k1 must be a finite number"), ({"k1": math.inf}, "finite"),
-    ({"k1": True}, "finite number"), ({"fractional": 3}, "must be a string"),
+    ({"k1": "abc"}, r"k1 = 'abc': must be a number in \[0.01, 20\] 1/s"),
+    ({"k1": math.inf}, "k1 = inf: must be a number"), ({"k1": True}, "k1 = True: must be a number"),
+    ({"fractional": 3}, "must be one of cfe, oustaloup, gl"),
     ({"fractional_options": 2.0}, "must be a table"),
 ])
 def test_given_settings_of_the_wrong_kind_then_make_controller_refuses_them(
@@ -73,7 +74,7 @@ def test_given_settings_of_the_wrong_kind_then_make_controller_refuses_them(
 ) -> None:
     with pytest.raises(ControllerConfigError, match=match):
         make_controller("fai-hsmc", settings=settings)
-    with pytest.raises(ControllerConfigError, match="kp_rad_s_m must be a finite number"):
+    with pytest.raises(ControllerConfigError, match=r"kp_rad_s_m = \[1.0\]: must be a number"):
         make_controller("pid", settings={"kp_rad_s_m": [1.0]})  # the baselines too
 
 
