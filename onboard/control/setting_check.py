@@ -152,14 +152,15 @@ def _options(
 
 
 def _band(controller: str, key: str, value: Any, row: BandRow) -> tuple[float, float]:
-    """``(low, high)`` with ``row.min <= low < high <= row.max``."""
+    """``(low, high)`` with ``row.min <= low``, ``high <= row.max``, ``high >= ratio low``."""
     if (isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2
             and all(_is_number(v) and row.min <= v <= row.max for v in value)
-            and value[0] < value[1]):
+            and value[1] >= row.min_ratio * value[0]):
         return float(value[0]), float(value[1])
     raise ControllerConfigError(
-        f"{controller} setting {key} = {_shown(value)}: must be two numbers low < high in "
-        f"[{row.min:g}, {row.max:g}] {row.units} (no onboard parameter)"
+        f"{controller} setting {key} = {_shown(value)}: must be two numbers low, high in "
+        f"[{row.min:g}, {row.max:g}] {row.units} with high >= {row.min_ratio:g} low "
+        "(no onboard parameter)"
     )
 
 

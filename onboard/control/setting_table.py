@@ -85,7 +85,8 @@ class OptionRow:
 @dataclass(frozen=True, slots=True)
 class BandRow:
     """A ``(low, high)`` operator option with no onboard parameter (desk and gains files only):
-    both ends in ``[min, max]``, ``low < high``."""
+    both ends in ``[min, max]``, ``high >= min_ratio * low`` (a narrower band approximates
+    nothing: at 1.0001 the operator is a constant gain, and (99999, 1e5) rad/s lost the robot)."""
 
     method: str
     option: str
@@ -93,6 +94,7 @@ class BandRow:
     max: float
     units: str
     doc: str
+    min_ratio: float = 10.0
 
 
 _HSMC_ROWS: tuple[GainRow, ...] = (

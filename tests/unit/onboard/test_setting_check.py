@@ -164,17 +164,18 @@ def test_given_an_operator_option_then_in_range_applied_and_the_rest_refused(
 
 
 @FAST
-@given(band=st.tuples(st.floats(allow_nan=True), st.floats(allow_nan=True)))
-def test_given_an_oustaloup_band_then_only_an_ordered_in_range_pair_is_applied(
+@given(band=st.one_of(st.tuples(st.floats(), st.floats()),
+                     st.tuples(st.floats(1e-4, 1e5), st.floats(1e-4, 1e5))))
+def test_given_an_oustaloup_band_then_only_an_in_range_pair_a_decade_wide_is_applied(
     band: tuple[float, float],
 ) -> None:
     row = FAI_BANDS[0]
     settings_ = {"alpha": 0.65, "fractional": "oustaloup", OPTIONS_FIELD: {row.option: band}}
-    if row.min <= band[0] < band[1] <= row.max:
+    if row.min <= band[0] and band[1] <= row.max and band[1] >= row.min_ratio * band[0]:
         built = make_controller("fai-hsmc", settings=settings_)
         assert dict(_applied(built, OPTIONS_FIELD))[row.option] == band
     else:
-        assert "must be two numbers low < high" in _refusal("fai-hsmc", settings_)
+        assert "must be two numbers low, high in" in _refusal("fai-hsmc", settings_)
 
 
 @FAST
