@@ -26,6 +26,7 @@ from onboard.control.setting_table import (
     GAIN_ROWS,
     OPTIONS_FIELD,
     PREFIXES,
+    check_coverage,
     declared_params,
     enum_doc,
     known_controller,
@@ -46,6 +47,7 @@ def controller_params() -> list[Param]:
     """``CTL_TYPE`` and every controller's parameters, defaults from the "default" presets."""
     if CTL_TYPES != CONTROLLER_NAMES:
         raise RuntimeError(f"CTL_TYPES {CTL_TYPES} disagree with the registry {CONTROLLER_NAMES}")
+    check_coverage()
     out = [
         Param(CTL_TYPE, 0, 0, len(CTL_TYPES) - 1, "", "controller: " + enum_doc(CTL_TYPES),
               integer=True),

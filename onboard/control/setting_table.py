@@ -236,7 +236,6 @@ def preset_params(controller: str, preset: str = "default") -> dict[str, float]:
 def declared_params(controller: str) -> list[Param]:
     """The parameters of ``controller`` (gains, variant choices, operator options), defaults
     from its "default" preset."""
-    check_coverage()
     prefix = PREFIXES[known_controller(controller)]
     defaults = preset_params(controller, "default")
     out = [
