@@ -13,7 +13,10 @@ gain cannot silently miss its parameter or its range.
 Ranges are sanity bounds against typos and sign errors (negative gains are refused), not a
 stability proof: a zero where the law would divide by it or degenerate is excluded by a small
 positive minimum; cross-field constraints (HSMC's denominator guard, AHSMC ``eta <= eta_max``) are
-checked when the controller is built.
+checked when the controller is built. Every bound of every numeric row, alone over the default
+preset, runs the paper's experiment 1 without an error or a non-finite torque; stability still
+depends on the whole gain set (with the default's other gains the robot is lost from ``k1`` 2.5,
+``k2`` below 0.72, HSMC ``c1_per_s`` 6 or ``c2_per_s`` below 1.5: tuning, not a range).
 """
 
 from __future__ import annotations
