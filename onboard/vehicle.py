@@ -130,7 +130,10 @@ class Vehicle:
         self._diagnostics: dict[str, float] = {}
         self._seen = {"encoder": -1, "imu": -1, "rtk": -1.0}
         self._rtk_events = RtkEvents()
-        self._telemetry = Telemetry()
+        origin = config.origin
+        self._telemetry = Telemetry(home_lat_deg=origin.lat_deg, home_lon_deg=origin.lon_deg,
+                                    home_alt_m=origin.altitude_msl_m,
+                                    home_heading_deg=origin.heading_deg)
         self._telemetry_every = max(1, round(rate_hz / TELEMETRY_HZ))
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
@@ -482,11 +485,19 @@ class Vehicle:
             return CommandOutcome(ACCEPTED)
 
     def change_speed(self, speed_m_s: float) -> CommandOutcome:
+        """GUIDED: the speed to hold; AUTO: the current segment's speed until the next one
+        (ArduPilot Rover's DO_CHANGE_SPEED in a mission); HOLD stands still: refused."""
         reason = check_speed_setpoint(speed_m_s, self.failsafes.config)
         if reason is not None:
             return CommandOutcome(DENIED, f"speed refused: {reason}")
         with self._lock:
-            self.guided.set_speed(speed_m_s)
+            if self.mode is self.auto:
+                self.auto.set_speed(speed_m_s)
+            elif self.mode is self.guided:
+                self.guided.set_speed(speed_m_s)
+            else:
+                return CommandOutcome(DENIED, f"speed refused: {self.mode.name} stands still "
+                                      "(switch to GUIDED or AUTO)")
             return CommandOutcome(ACCEPTED)
 
     def velocity_setpoint(self, vx_m_s: float) -> CommandOutcome:
@@ -572,6 +583,9 @@ class Vehicle:
             armed=self.armed,
             custom_mode=self.mode.number,
             system_status=status,
+            mission_items=2 * len(self.auto.mission.segments),
+            mission_run=self.auto.runs,
+            mission_segment=self.auto.current,
             x_m=_finite_or(est.x_m, 0.0),
             vx_m_s=_finite_or(est.xd_m_s, 0.0),
             phi_rad=_finite_or(est.phi_rad, 0.0),

@@ -159,6 +159,7 @@ class MavlinkEndpoint:
         for service in (self.heartbeats, self.params, self.commands, self.missions):
             self._handlers.update(service.handlers())
         self._handlers["TIMESYNC"] = self._on_timesync
+        self._handlers["PING"] = self._on_ping
 
     # --- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -414,6 +415,15 @@ class MavlinkEndpoint:
         if reply is not None:
             self.send(reply, inbound.link)
 
+    def _on_ping(self, inbound: Inbound) -> None:
+        """A PING request (target 0/0) is answered with the same time and seq, to the sender
+        (MAVSDK measures the link latency so)."""
+        msg = inbound.msg
+        if msg.target_system == 0 and msg.target_component == 0:
+            self.send(mavlink2.MAVLink_ping_message(int(msg.time_usec), int(msg.seq),
+                                                    inbound.src_system, inbound.src_component),
+                      inbound.link)
+
     # --- scheduler ---------------------------------------------------------------------------
     def _scheduler_loop(self) -> None:
         while not self._stop.is_set():
@@ -435,6 +445,8 @@ class MavlinkEndpoint:
         if snapshot.stale != self._stale:  # the loop stopped or came back: say so at once
             self._stale = snapshot.stale
             due = [*dict.fromkeys([*due, tm.MSG_HEARTBEAT, tm.MSG_SYS_STATUS])]
+        for reached in self.missions.progress(snapshot):
+            self.send(reached)
         if due:
             errors = self._comm_errors()
             for msg_id in due:

@@ -8,6 +8,8 @@ MAV_MISSION_RESULT and a STATUSTEXT. One upload at a time: another GCS gets DENI
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT (0 for no mission) -> MISSION_REQUEST_INT /
 MISSION_REQUEST -> MISSION_ITEM_INT / MISSION_ITEM -> the GCS's MISSION_ACK.
 MISSION_CLEAR_ALL uploads the empty mission.
+Progress (:meth:`MissionService.progress`): MISSION_ITEM_REACHED for each NAV item whose
+segment AUTO finished (MISSION_CURRENT is a stream, :mod:`status_messages`).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from onboard.mavlink import mission_codec as codec
 from onboard.mavlink.link import Inbound, Link, Outbox
 from onboard.mavlink.statustext import SEVERITY_INFO, SEVERITY_WARNING
-from onboard.mavlink.vehicle_api import CommandOutcome, VehicleCommands
+from onboard.mavlink.vehicle_api import CommandOutcome, Telemetry, VehicleCommands
 from onboard.modes import Mission
 
 TYPE_MISSION = mavlink2.MAV_MISSION_TYPE_MISSION
@@ -75,6 +77,7 @@ class MissionService:
         self._lock = threading.Lock()
         self._upload: _Upload | None = None
         self._downloads: dict[int, _Download] = {}
+        self._reached = (0, 0)  # (mission_run, mission_segment) last reported
 
     def handlers(self) -> dict[str, Callable[[Inbound], None]]:
         return {
@@ -232,6 +235,15 @@ class MissionService:
                 self._upload = None
 
     # --- scheduler ---------------------------------------------------------------------------
+    def progress(self, t: Telemetry) -> list[object]:
+        """MISSION_ITEM_REACHED (seq 2k+1) for every segment k finished since the last call."""
+        run, segment = int(t.mission_run), int(t.mission_segment)
+        last_run, last_segment = self._reached
+        self._reached = (run, segment)
+        first = last_segment if run == last_run else 0
+        return [R.MAVLink_mission_item_reached_message(2 * k + 1)
+                for k in range(first, segment) if 2 * k + 1 < t.mission_items]
+
     def poll(self, now_s: float) -> float:
         """Re-request a late item, or give the upload up; return when to poll next."""
         with self._lock:

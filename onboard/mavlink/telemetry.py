@@ -16,6 +16,7 @@ from importlib import metadata
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from onboard.mavlink import status_messages as sm
 from onboard.mavlink.heartbeat import heartbeat
 from onboard.mavlink.link import Message
 from onboard.mavlink.vehicle_api import CommandOutcome, Telemetry
@@ -42,8 +43,11 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_BATTERY_STATUS: 1.0,
     MSG_NAMED_VALUE_FLOAT: 10.0,
     MSG_ESTIMATOR_STATUS: 5.0,
+    sm.MSG_MISSION_CURRENT: 1.0,
 }
-"""Streams sent without being asked (Hz); every one of them can be re-timed or disabled."""
+"""Streams sent without being asked (Hz); every one of them can be re-timed or disabled.
+EXTENDED_SYS_STATE, HOME_POSITION and CURRENT_MODE stream only when asked for (MAVSDK asks for
+EXTENDED_SYS_STATE at 1 Hz)."""
 MIN_INTERVAL_US = 5_000  # 200 Hz
 MAX_INTERVAL_US = 60_000_000  # one a minute
 NAME_CHARS = 10  # NAMED_VALUE_FLOAT.name
@@ -51,13 +55,18 @@ EARTH_RADIUS_M = 6_378_137.0
 UINT16_MAX = 0xFFFF
 CAPABILITIES = (
     mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
 )
-"""AUTOPILOT_VERSION.capabilities (MAV_PROTOCOL_CAPABILITY has no bit for signing)."""
+"""AUTOPILOT_VERSION.capabilities, each one true: MAVLink 2, MISSION_ITEM and MISSION_ITEM_INT
+(both are answered), REAL32 parameters (C cast and bytewise encodings agree on them),
+COMMAND_INT and SET_POSITION_TARGET_LOCAL_NED. Not set: fence and rally missions, FTP, terrain,
+global-frame setpoints, flight termination, compass calibration, parameter extensions
+(MAV_PROTOCOL_CAPABILITY has no bit for signing)."""
 
 _S = mavlink2
 _IMU_BITS = _S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -284,6 +293,10 @@ BUILDERS: dict[int, _Builder] = {
     MSG_BATTERY_STATUS: _one(battery_status),
     MSG_ESTIMATOR_STATUS: _one(estimator_status),
     MSG_NAMED_VALUE_FLOAT: lambda t, _errors: named_value_floats(t),
+    sm.MSG_EXTENDED_SYS_STATE: _one(sm.extended_sys_state),
+    sm.MSG_HOME_POSITION: _one(sm.home_position),
+    sm.MSG_MISSION_CURRENT: _one(sm.mission_current),
+    sm.MSG_CURRENT_MODE: _one(sm.current_mode),
 }
 """Every message that can be streamed or requested from the snapshot."""
 

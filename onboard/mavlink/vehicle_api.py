@@ -79,6 +79,17 @@ class Telemetry:
     origin_alt_m: float = float("nan")
     """The configured origin of the local frame (x = north); GLOBAL_POSITION_INT is this origin
     moved ``x_m`` north. NaN = no origin configured (then the GNSS fix is reported, if any)."""
+    home_lat_deg: float = float("nan")
+    home_lon_deg: float = float("nan")
+    home_alt_m: float = float("nan")
+    home_heading_deg: float = 0.0
+    """HOME_POSITION: where local x = 0 is (the course origin) and the course's +x heading
+    (degrees clockwise from north). NaN = unknown."""
+    mission_items: int = 0
+    """Items of the loaded mission (two per segment)."""
+    mission_run: int = 0
+    mission_segment: int = 0
+    """AUTO's starts so far and the segment it is on (== the segment count once finished)."""
     battery_voltage_v: float = float("nan")
     battery_current_a: float = float("nan")
     torque_nm: float = 0.0

@@ -39,6 +39,7 @@ class AutoMode(Mode):
         self._reference = SpeedReference(accel_max_m_s2=accel_max_m_s2, ramp=ramp)
         self.mission = Mission()
         self.current = 0
+        self.runs = 0  # starts of the mission so far
         self._segment_start: tuple[float, float] = (0.0, 0.0)  # (time, reference position)
 
     def load(self, mission: Mission) -> None:
@@ -48,6 +49,7 @@ class AutoMode(Mode):
     def enter(self, now_s: float, state: PlanarState) -> None:
         self.finished = not self.mission.segments
         self.current = 0
+        self.runs += 1
         self._reference.set_speed(0.0)
         self._reference.start(now_s, state.x_m, state.xd_m_s)
         if not self.finished:
@@ -56,6 +58,16 @@ class AutoMode(Mode):
     def _begin(self, now_s: float, x_m: float) -> None:
         self._segment_start = (now_s, x_m)
         self._reference.set_speed(self.mission.segments[self.current].speed_m_s)
+
+    def set_speed(self, speed_m_s: float) -> None:
+        """DO_CHANGE_SPEED during the mission: drive the current segment at ``speed_m_s``
+        (the next segment brings its own speed; a finished mission stays stopped)."""
+        if not self.finished:
+            self._reference.set_speed(speed_m_s)
+
+    @property
+    def target_m_s(self) -> float:
+        return self._reference.target_m_s
 
     def update(self, now_s: float, state: PlanarState) -> Reference:
         reference = self._reference.update(now_s)

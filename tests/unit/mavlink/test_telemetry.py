@@ -114,7 +114,7 @@ def test_request_message_for_a_stream_and_for_nothing(link) -> None:
     gcs.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 147, 0, 0, 0, 0, 0, 0)
     assert gcs.recv("COMMAND_ACK").result == M.MAV_RESULT_ACCEPTED
     assert gcs.recv("BATTERY_STATUS") is not None
-    assert gcs.command(M.MAV_CMD_REQUEST_MESSAGE, 300).result == M.MAV_RESULT_DENIED
+    assert gcs.command(M.MAV_CMD_REQUEST_MESSAGE, 397).result == M.MAV_RESULT_DENIED  # never sent
 
 
 def test_timesync_answers_requests_only(link) -> None:

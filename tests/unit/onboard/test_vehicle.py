@@ -112,6 +112,17 @@ def test_given_bad_speeds_then_denied_with_a_reason(speed: float) -> None:
     assert outcome.result == DENIED and outcome.text
 
 
+def test_given_each_mode_then_change_speed_acts_only_where_the_mode_drives() -> None:
+    vehicle, _, _ = make_vehicle()
+    assert vehicle.change_speed(1.0).result == DENIED  # HOLD stands still: not a silent yes
+    assert vehicle.set_mode(15).result == ACCEPTED
+    assert vehicle.change_speed(1.0).result == ACCEPTED and vehicle.guided.target_m_s == 1.0
+    assert vehicle.upload_mission(Mission((SpeedSegment(3.0, duration_s=20.0),))).result == ACCEPTED
+    assert vehicle.set_mode(10).result == ACCEPTED
+    assert vehicle.change_speed(2.0).result == ACCEPTED and vehicle.auto.target_m_s == 2.0
+    assert vehicle.guided.target_m_s == 1.0
+
+
 def test_given_modes_then_unknown_and_empty_auto_are_denied() -> None:
     vehicle, _, _ = make_vehicle()
     assert vehicle.set_mode(99).result == DENIED
