@@ -576,6 +576,7 @@ class Vehicle:
             motors_healthy=all(health.drives_healthy) and not any(health.drive_errors),
             estimator_healthy=(est.health.ready and not est.health.diverged
                                and not self.ekf_failsafe.engaged),
+            prearm_ok=not prearm_failures(health, self.failsafes.config),
         )
         return replace(
             self._telemetry,

@@ -95,12 +95,15 @@ def _f(value: float) -> float:
 
 def sensor_bits(t: Telemetry) -> tuple[int, int, int]:
     """SYS_STATUS (present, enabled, healthy): a present sensor is enabled; health is true
-    only for a present, healthy sensor. The estimator counts as AHRS (always present). There is
+    only for a present, healthy sensor. The estimator counts as AHRS (always present); the
+    arming checks are PREARM_CHECK (healthy when they pass, as ArduPilot reports). There is
     no geofence; its health bit means "not breached" and is set, as ArduPilot does (otherwise
     MAVProxy announces a fence breach)."""
     s = t.sensors
-    present = enabled = _AHRS_BITS
+    present = enabled = _AHRS_BITS | _S.MAV_SYS_STATUS_PREARM_CHECK
     health = (_AHRS_BITS if s.estimator_healthy else 0) | _S.MAV_SYS_STATUS_GEOFENCE
+    if s.prearm_ok:
+        health |= _S.MAV_SYS_STATUS_PREARM_CHECK
     for is_present, healthy, bits in (
         (s.imu_present, s.imu_healthy, _IMU_BITS),
         (s.gps_present, s.gps_healthy, _GPS_BITS),

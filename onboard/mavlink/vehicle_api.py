@@ -39,6 +39,9 @@ class SensorHealth:
     motors_healthy: bool = False
     estimator_healthy: bool = False
     rc_present: bool = False
+    prearm_ok: bool = False
+    """The arming checks pass now (SYS_STATUS PREARM_CHECK: MAVSDK's is_armable, QGC's
+    "Ready")."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,7 +118,7 @@ def stale_safe(t: Telemetry) -> Telemetry:
     estimator unhealthy, the system CRITICAL, as ArduPilot reports a failed sensor; the last
     values stay, marked ``stale``."""
     sensors = replace(t.sensors, imu_healthy=False, gps_healthy=False, motors_healthy=False,
-                      estimator_healthy=False)
+                      estimator_healthy=False, prearm_ok=False)
     return replace(t, system_status=MAV_STATE_CRITICAL, sensors=sensors, stale=True)
 
 
