@@ -69,7 +69,7 @@ mavproxy-check: $(STAMP)
 	$(BIN)/python -m pytest -q tests/integration/test_mavproxy.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check onboard ground sim_bridge tests bench
+	$(BIN)/ruff check onboard ground sim_bridge tests bench examples
 	$(BIN)/mypy
 	$(BIN)/lint-imports
 

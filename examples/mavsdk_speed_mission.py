@@ -62,7 +62,7 @@ async def wait_speed(telemetry, target_m_s, tolerance_m_s, timeout_s):
                 return pos_vel
     try:
         return await asyncio.wait_for(watch(), timeout_s)
-    except asyncio.TimeoutError:
+    except TimeoutError:
         return None
 
 
@@ -74,7 +74,7 @@ async def wait_mission_finished(mission_raw, timeout_s):
                 return True
     try:
         return await asyncio.wait_for(watch(), timeout_s)
-    except asyncio.TimeoutError:
+    except TimeoutError:
         return False
 
 
@@ -99,6 +99,13 @@ async def run(args):
         param = ParamAsync(system)
         mission_raw = MissionRawAsync(system)
 
+        print("Waiting for the vehicle to be ready...")
+        async for health in telemetry.subscribe_health():
+            if health.is_armable and health.is_home_position_ok:
+                print(f"-- Ready: local position ok {health.is_local_position_ok}, "
+                      f"global position ok {health.is_global_position_ok}")
+                break
+
         async for battery in telemetry.subscribe_battery():
             if math.isfinite(battery.voltage_v):
                 print(f"-- Battery: {battery.voltage_v:.2f} V")
@@ -119,10 +126,6 @@ async def run(args):
         await mission_raw.upload_mission(items)
         print(f"-- Mission uploaded: {len(items)} items")
 
-        print("Waiting for the vehicle to be armable...")
-        async for health in telemetry.subscribe_health():
-            if health.is_armable:
-                break
         await action.arm()
         print("-- Armed")
 

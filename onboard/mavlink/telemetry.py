@@ -207,7 +207,11 @@ def estimator_status(t: Telemetry) -> Message:
     )  # fmt: skip
 
 
-def battery_status(t: Telemetry) -> Message:
+def battery_status(t: Telemetry) -> Message | None:
+    """The drive bus as the battery; None while its voltage is unknown (cell 0 = UINT16_MAX
+    would read as 65.535 V: MAVSDK shows that)."""
+    if not math.isfinite(t.battery_voltage_v):
+        return None
     voltages = [UINT16_MAX] * 10
     voltages[0] = _clamp_int(t.battery_voltage_v * 1000.0, 0, UINT16_MAX - 1, UINT16_MAX)
     return _S.MAVLink_battery_status_message(

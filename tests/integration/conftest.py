@@ -255,3 +255,47 @@ def onboard(tmp_path: Path) -> Iterator[Callable[..., Onboard]]:
     yield start
     for vehicle in started:
         vehicle.stop()
+
+
+# --- the stack for another MAVLink client (MAVSDK, a scripted QGroundControl) ----------------
+
+class ClientStack:
+    """``serve`` (lockstep at real-time pace, flat course, truth log) and ``onboard run``
+    sending to 127.0.0.1:``port``, where the client under test listens."""
+
+    def __init__(self, served: Served, proc: subprocess.Popen[bytes], port: int,
+                 workdir: Path) -> None:
+        self.served, self.proc, self.port, self.workdir = served, proc, port, workdir
+        self.truth_path = workdir / "truth.splog"
+        self.params_path = workdir / "vehicle.parm"
+
+    def stop(self) -> None:
+        """Stop the vehicle, then the simulator (its truth log is complete afterwards)."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.served.stop(timeout_s=30.0)
+
+
+@pytest.fixture
+def client_stack(serve: Callable[..., Served], tmp_path: Path) -> Iterator[ClientStack]:
+    endpoints = tmp_path / "endpoints.json"
+    served = serve("--lockstep", "--speedup", "1", "--course", "flat", "--endpoints",
+                   str(endpoints), "--truth-log", str(tmp_path / "truth.splog"))
+    port = free_udp_port()
+    with open(tmp_path / "onboard.stderr", "wb") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "onboard", "run", "--sim-endpoints", str(endpoints),
+             "--mavlink", f"udpout:127.0.0.1:{port}", "--params", str(tmp_path / "vehicle.parm"),
+             "--log-dir", str(tmp_path / "logs")],
+            stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL, env=child_env(),
+        )
+    stack = ClientStack(served, proc, port, tmp_path)
+    try:
+        yield stack
+    finally:
+        stack.stop()

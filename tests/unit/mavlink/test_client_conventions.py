@@ -192,3 +192,10 @@ def test_given_segments_finish_then_each_nav_item_is_reported_reached_once(vehic
     assert reached(1, 2) == []
     assert reached(1, 3) == [5]
     assert reached(2, 1) == [1]  # a new run starts from the first segment
+
+
+def test_given_no_bus_voltage_yet_then_no_battery_status_is_sent() -> None:
+    from onboard.mavlink import telemetry as tm
+    assert tm.build(tm.MSG_BATTERY_STATUS, Telemetry()) == []
+    status = tm.build(tm.MSG_BATTERY_STATUS, Telemetry(battery_voltage_v=24.8))[0]
+    assert status.voltages[0] == 24800
