@@ -373,9 +373,10 @@ class MavlinkEndpoint:
             f"{c['refused_bad_signature']} bad, {c['refused_replay']} replayed",
         )
 
-    def _signing_report(self, now: float) -> float:
+    def _signing_report(self, now: float, vehicle_time_s: float) -> float:
         """1 Hz refusal counters, the pending summary, the periodic timestamp save; returns
-        when the next report is due."""
+        when the next report is due. The counters carry the vehicle's time since boot, as
+        every other message does (MAVProxy reports "Time has wrapped" otherwise)."""
         self._signing_summary(now)
         if now - self._store_saved_at >= SAVE_EVERY_S:
             self._store_saved_at = now
@@ -384,7 +385,7 @@ class MavlinkEndpoint:
             self._signing_report_at = now
             c = self._counters.snapshot()
             total = sum(c[name] for name in _REFUSAL_COUNTER.values())
-            t_ms = int(max(0.0, now) * 1000.0) & 0xFFFFFFFF
+            t_ms = int(max(0.0, vehicle_time_s) * 1000.0) & 0xFFFFFFFF
             for name, counter in SIGNING_VALUES:
                 value = c[counter] if counter else total
                 self.send(mavlink2.MAVLink_named_value_float_message(
@@ -455,7 +456,7 @@ class MavlinkEndpoint:
         next_s = self.streams.next_deadline()
         next_s = min(next_s, self.params.poll(now), self.missions.poll(now))
         if self._signing is not None:
-            next_s = min(next_s, self._signing_report(now))
+            next_s = min(next_s, self._signing_report(now, snapshot.time_s))
         for chunk in self._statustexts.pop_ready(now):
             self.send(
                 mavlink2.MAVLink_statustext_message(

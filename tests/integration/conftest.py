@@ -282,20 +282,28 @@ class ClientStack:
 
 
 @pytest.fixture
-def client_stack(serve: Callable[..., Served], tmp_path: Path) -> Iterator[ClientStack]:
-    endpoints = tmp_path / "endpoints.json"
-    served = serve("--lockstep", "--speedup", "1", "--course", "flat", "--endpoints",
-                   str(endpoints), "--truth-log", str(tmp_path / "truth.splog"))
-    port = free_udp_port()
-    with open(tmp_path / "onboard.stderr", "wb") as err:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "onboard", "run", "--sim-endpoints", str(endpoints),
-             "--mavlink", f"udpout:127.0.0.1:{port}", "--params", str(tmp_path / "vehicle.parm"),
-             "--log-dir", str(tmp_path / "logs")],
-            stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL, env=child_env(),
-        )
-    stack = ClientStack(served, proc, port, tmp_path)
-    try:
-        yield stack
-    finally:
+def client_stack(serve: Callable[..., Served],
+                 tmp_path: Path) -> Iterator[Callable[..., ClientStack]]:
+    """``client_stack(*onboard_args)`` starts the stack; stopped after the test."""
+    started: list[ClientStack] = []
+
+    def start(*extra: str) -> ClientStack:
+        endpoints = tmp_path / "endpoints.json"
+        served = serve("--lockstep", "--speedup", "1", "--course", "flat", "--endpoints",
+                       str(endpoints), "--truth-log", str(tmp_path / "truth.splog"))
+        port = free_udp_port()
+        with open(tmp_path / "onboard.stderr", "wb") as err:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "onboard", "run", "--sim-endpoints", str(endpoints),
+                 "--mavlink", f"udpout:127.0.0.1:{port}",
+                 "--params", str(tmp_path / "vehicle.parm"),
+                 "--log-dir", str(tmp_path / "logs"), *extra],
+                stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL,
+                env=child_env(),
+            )
+        started.append(ClientStack(served, proc, port, tmp_path))
+        return started[-1]
+
+    yield start
+    for stack in started:
         stack.stop()

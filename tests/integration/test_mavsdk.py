@@ -7,6 +7,7 @@ C++ library and runs it inside the script's process: no mavsdk_server to start o
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -25,8 +26,9 @@ SPEED_M_S, LEG_S = 1.0, 6.0
 
 def test_given_the_mavsdk_example_then_it_flies_the_whole_story(client_stack: Any,
                                                                 tools: Any) -> None:
+    stack = client_stack()
     script = subprocess.run(
-        [sys.executable, str(EXAMPLE), f"udpin://127.0.0.1:{client_stack.port}",
+        [sys.executable, str(EXAMPLE), f"udpin://127.0.0.1:{stack.port}",
          "--param", "FAI_K1=0.7", "--speed", str(SPEED_M_S), "--seconds", str(LEG_S)],
         capture_output=True, text=True, timeout=240, env=tools.env(),
     )
@@ -43,9 +45,47 @@ def test_given_the_mavsdk_example_then_it_flies_the_whole_story(client_stack: An
     assert ("-- Mission downloaded: 4 items [(178, 1.0, 1.0), (93, 6.0, -1.0), "
             "(178, 1.0, 0.5), (93, 6.0, -1.0)]") in out
 
-    client_stack.stop()
-    truth = read_splog(client_stack.truth_path).columns
+    stack.stop()
+    truth = read_splog(stack.truth_path).columns
     assert truth["xd_m_s"].max() == pytest.approx(1.5 * SPEED_M_S, abs=0.3)  # set_current_speed
     assert truth["x_m"][-1] - truth["x_m"][0] > 1.5 * SPEED_M_S * 2.0  # it really drove
     assert abs(truth["xd_m_s"][-1]) < 0.1  # and stopped
-    assert "FAI_K1" in client_stack.params_path.read_text()
+    assert "FAI_K1" in stack.params_path.read_text()
+
+
+WATCH_AND_ARM = """
+import asyncio, sys
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+async def run(url):
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as sdk:
+        await sdk.add_any_connection(url)
+        system = await sdk.first_autopilot(timeout_s=30.0)
+        pos_vel = await TelemetryAsync(system).position_velocity_ned()
+        print(f"-- Speed: {pos_vel.velocity.north_m_s:.3f} m/s")
+        try:
+            await ActionAsync(system).arm()
+            print("-- Armed")
+        except ActionError as error:
+            print(f"-- Arm refused: {error.result.name}")
+
+asyncio.run(run(sys.argv[1]))
+"""
+
+
+def test_given_a_signing_vehicle_then_mavsdk_without_signing_watches_but_cannot_arm(
+        client_stack: Any, tools: Any, tmp_path: Path) -> None:
+    key = tmp_path / "vehicle.key"
+    key.write_bytes(os.urandom(32))
+    key.chmod(0o600)
+    stack = client_stack("--signing-key", str(key), "--signing-allow-unsigned-read")
+    script = subprocess.run(
+        [sys.executable, "-c", WATCH_AND_ARM, f"udpin://127.0.0.1:{stack.port}"],
+        capture_output=True, text=True, timeout=120, env=tools.env(),
+    )
+    assert script.returncode == 0, script.stdout[-2000:] + script.stderr[-2000:]
+    assert "-- Speed: " in script.stdout  # signed telemetry reads without the key
+    assert "-- Arm refused: COMMAND_DENIED" in script.stdout, script.stdout

@@ -245,7 +245,7 @@ def handshake(gcs: QgcLikeGcs) -> dict[str, Any]:
 
 
 def test_given_qgroundcontrols_handshake_then_every_answer_is_right(client_stack: Any) -> None:
-    gcs = QgcLikeGcs(client_stack.port)
+    gcs = QgcLikeGcs(client_stack().port)
     try:
         got = handshake(gcs)
         beat = got["heartbeat"]
