@@ -2,8 +2,10 @@
 
 We announce ``MAV_TYPE_GROUND_ROVER`` / ``MAV_AUTOPILOT_GENERIC`` with Rover's mode numbers in
 ``custom_mode``. pymavlink (so MAVProxy) maps mode names by MAV_TYPE for any non-PX4 autopilot,
-so ``mode GUIDED`` and the HOLD/GUIDED/AUTO prompt work; QGroundControl picks its firmware plugin
-by autopilot type and, for GENERIC, cannot name ArduPilot Rover's modes.
+so ``mode GUIDED`` and the HOLD/GUIDED/AUTO prompt work; QGroundControl has no firmware plugin
+naming GENERIC modes and takes their names from AVAILABLE_MODES (:mod:`status_messages`);
+MAVSDK decodes ``custom_mode`` as PX4's for any autopilot but ArduPilot and reads UNKNOWN
+(docs/clients.md).
 """
 
 from __future__ import annotations
