@@ -486,7 +486,8 @@ class Vehicle:
 
     def change_speed(self, speed_m_s: float) -> CommandOutcome:
         """GUIDED: the speed to hold; AUTO: the current segment's speed until the next one
-        (ArduPilot Rover's DO_CHANGE_SPEED in a mission); HOLD stands still: refused."""
+        (ArduPilot Rover's DO_CHANGE_SPEED in a mission); HOLD stands still: 0 is accepted
+        (nothing to change), any other speed refused."""
         reason = check_speed_setpoint(speed_m_s, self.failsafes.config)
         if reason is not None:
             return CommandOutcome(DENIED, f"speed refused: {reason}")
@@ -495,7 +496,7 @@ class Vehicle:
                 self.auto.set_speed(speed_m_s)
             elif self.mode is self.guided:
                 self.guided.set_speed(speed_m_s)
-            else:
+            elif speed_m_s != 0.0:
                 return CommandOutcome(DENIED, f"speed refused: {self.mode.name} stands still "
                                       "(switch to GUIDED or AUTO)")
             return CommandOutcome(ACCEPTED)

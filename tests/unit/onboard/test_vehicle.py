@@ -115,6 +115,7 @@ def test_given_bad_speeds_then_denied_with_a_reason(speed: float) -> None:
 def test_given_each_mode_then_change_speed_acts_only_where_the_mode_drives() -> None:
     vehicle, _, _ = make_vehicle()
     assert vehicle.change_speed(1.0).result == DENIED  # HOLD stands still: not a silent yes
+    assert vehicle.change_speed(0.0).result == ACCEPTED  # standing still is what it does
     assert vehicle.set_mode(15).result == ACCEPTED
     assert vehicle.change_speed(1.0).result == ACCEPTED and vehicle.guided.target_m_s == 1.0
     assert vehicle.upload_mission(Mission((SpeedSegment(3.0, duration_s=20.0),))).result == ACCEPTED
