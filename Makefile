@@ -94,7 +94,7 @@ vcan:
 	sh deploy/vcan-up.sh $(VCAN)
 
 lint: $(STAMP)
-	$(BIN)/ruff check onboard ground sim_bridge tests bench
+	$(BIN)/ruff check onboard ground sim_bridge tests bench examples
 	$(BIN)/mypy
 	$(BIN)/lint-imports
 
