@@ -87,6 +87,10 @@ class FaiHsmcVariant:
     - ``balance``: "drag" ``asin((delta M g + R F_drag)/(m3 g L))``; "rolling" without drag;
       "printed" eq. 13 ``tau_r/(m3 g L)`` (leans backwards).
     - ``switching``: "smooth" ``tanh``/``sat`` (eq. 41-42) or "sign" (eq. 34 and 29).
+    - ``second_layer``: "derivative" ``S = c1 S1' + c2 S2'`` (eq. 30, the paper's) or "d-alpha"
+      ``S = c1 D^a S1 + c2 D^a S2`` (docs/fractional.md: keeps the position stiffness ``k^2 e``
+      for alpha < 1; the same law at alpha = 1). ``S_i'`` in ``sat`` and the laws becomes
+      ``D^a S_i`` with it.
     """
 
     fractional: Literal["cfe", "oustaloup", "gl"] = "cfe"
@@ -97,6 +101,7 @@ class FaiHsmcVariant:
     feedforward: Literal["model", "printed", "off"] = "model"
     balance: Literal["drag", "rolling", "printed"] = "drag"
     switching: Literal["smooth", "sign"] = "smooth"
+    second_layer: Literal["derivative", "d-alpha"] = "derivative"
 
     def __post_init__(self) -> None:
         for name, allowed in VARIANT_CHOICES.items():
@@ -116,6 +121,7 @@ VARIANT_CHOICES: dict[str, tuple[str, ...]] = {
     "fractional": ("cfe", "oustaloup", "gl"), "torque_solve": ("current", "previous"),
     "adaptation": ("lyapunov", "printed", "off"), "feedforward": ("model", "printed", "off"),
     "balance": ("drag", "rolling", "printed"), "switching": ("smooth", "sign"),
+    "second_layer": ("derivative", "d-alpha"),
 }
 """The values each :class:`FaiHsmcVariant` choice may take (its ``Literal`` types)."""
 
@@ -144,6 +150,15 @@ PRESETS: dict[str, FaiHsmcConfig] = {
         k1=0.969454, k2=2.98991, c1=33.5047, c2=9.89664, eps1=27.2588, eps2=5.04872,
         rho1=3.7612, rho2=62.486, kappa1=12.7171, kappa2=96.4305, alpha=1.0,
         sat_boundary=0.0330667, adapt_deadzone=1.0, leak_per_s=0.01), FaiHsmcVariant()),
+    # alpha < 1 with the "d-alpha" second layer (docs/fractional.md), Oustaloup down to the
+    # inverse run length (0.05 rad/s for 20 s). Start of its tuning: the default's gains at
+    # alpha = 0.8 (the same law at alpha = 1).
+    "fractional": FaiHsmcConfig(FaiHsmcGains(
+        k1=0.969454, k2=2.98991, c1=33.5047, c2=9.89664, eps1=27.2588, eps2=5.04872,
+        rho1=3.7612, rho2=62.486, kappa1=12.7171, kappa2=96.4305, alpha=0.8,
+        sat_boundary=0.0330667, adapt_deadzone=1.0, leak_per_s=0.01),
+        FaiHsmcVariant(fractional="oustaloup", second_layer="d-alpha",
+                       fractional_options=(("band_rad_s", (0.05, 3141.59)),))),
     # The paper's gains with alpha = 1 and the four corrections (paper-notes section 9): the
     # default before tuning.
     "paper-alpha1": FaiHsmcConfig(FaiHsmcGains(alpha=1.0), FaiHsmcVariant()),
@@ -319,8 +334,8 @@ class FaiHsmc:
             g, v = self.config.gains, self.config.variant
             options = dict(v.fractional_options)
             self._chains = (
-                make_surface_chain(g.k1, g.alpha, dt_s, v.fractional, options),
-                make_surface_chain(g.k2, g.alpha, dt_s, v.fractional, options),
+                make_surface_chain(g.k1, g.alpha, dt_s, v.fractional, options, v.second_layer),
+                make_surface_chain(g.k2, g.alpha, dt_s, v.fractional, options, v.second_layer),
             )
             self._dt_s = dt_s
             for i, chain in enumerate(self._chains):

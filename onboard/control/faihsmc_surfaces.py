@@ -15,6 +15,14 @@ function when solving for the current torque; ``(e''(u_prev), 0)`` for the law a
 
 ``alpha = 1`` is the exact integer special case (eq. 20): each operator output is then the
 neighbouring signal of the chain ``(integral e, e, e', e'', d/dt e'')``.
+
+The ``"d-alpha"`` second layer (docs/fractional.md) replaces ``S'`` by ``D^a S`` and ``S''`` by
+its derivative::
+
+    D^a S    = D^(2a-1) e'  + 2 k D^(a-1) e'  + k^2 e     (= S' at a = 1)
+    (D^a S)' = D^(2a-1) e'' + 2 k D^(a-1) e'' + k^2 e'    (= S'' at a = 1; holds u)
+
+whose low-frequency limit from ``e`` is the stiffness ``k^2`` (``S'`` tends to 0 for a < 1).
 """
 
 from __future__ import annotations
@@ -87,6 +95,46 @@ class FractionalSurfaceChain:
         self._i[2].step(edd)
 
 
+class DAlphaSurfaceChain:
+    """The ``"d-alpha"`` second layer with ``0 < alpha < 1``: ``S`` (eq. 21), ``D^a S`` and its
+    derivative (module docstring), from six streaming operators. ``k^2 e`` and ``k^2 e'`` are
+    explicit, so the position stiffness does not depend on the operators' accuracy."""
+
+    def __init__(
+        self, k: float, alpha: float, dt_s: float, method: str, options: dict[str, Any]
+    ) -> None:
+        self._two_k = 2.0 * k
+        self._k2 = k * k
+        self._surface = [make_operator(order, dt_s, method, **options) for order in (
+            alpha, -alpha)]
+        self._rate = [make_operator(order, dt_s, method, **options) for order in (
+            2.0 * alpha - 1.0, alpha - 1.0)]
+        self._accel = [make_operator(order, dt_s, method, **options) for order in (
+            2.0 * alpha - 1.0, alpha - 1.0)]
+
+    def start(self, e: float, ed: float, edd: float) -> None:
+        # Caputo start on e only, as in FractionalSurfaceChain
+        for op in (*self._surface, *self._rate, *self._accel):
+            op.reset(0.0)
+        self._surface[0].reset(e)
+
+    def evaluate(self, e: float, ed: float, edd: Affine, edd_ops: Affine) -> SurfaceValues:
+        d_e, i_e = self._surface
+        p_ed, q_ed = self._rate
+        p_edd, q_edd = self._accel
+        two_k, k2 = self._two_k, self._k2
+        s = d_e.step(e) + two_k * e + k2 * i_e.step(e)
+        layer = p_ed.step(ed) + two_k * q_ed.step(ed) + k2 * e
+        free = p_edd.preview(0.0) + two_k * q_edd.preview(0.0)
+        gain = p_edd.gain_now + two_k * q_edd.gain_now
+        rate = (free + gain * edd_ops[0] + k2 * ed, gain * edd_ops[1])
+        return SurfaceValues(s, (layer, 0.0), rate)
+
+    def commit(self, e: float, edd: float, *, integrate: bool) -> None:
+        self._accel[0].step(edd)
+        self._accel[1].step(edd)
+
+
 class IntegerSurfaceChain:
     """Eq. 20 (``alpha = 1``) exactly: ``S = e' + 2ke + k^2 int e``, ``S' = e'' + 2ke' + k^2 e``,
     ``S'' = d/dt e'' + 2k e'' + k^2 e'`` with a backward difference for ``d/dt e''``.
@@ -122,9 +170,13 @@ class IntegerSurfaceChain:
 
 
 def make_surface_chain(
-    k: float, alpha: float, dt_s: float, method: str, options: dict[str, Any]
+    k: float, alpha: float, dt_s: float, method: str, options: dict[str, Any],
+    second_layer: str = "derivative",
 ) -> SurfaceChain:
-    """The integer chain for ``alpha == 1``, else the fractional one."""
+    """The integer chain for ``alpha == 1`` (both second layers coincide there), else the
+    fractional one of ``second_layer`` ("derivative": ``S'``, eq. 30; "d-alpha": ``D^a S``)."""
     if alpha == 1.0:
         return IntegerSurfaceChain(k, dt_s)
+    if second_layer == "d-alpha":
+        return DAlphaSurfaceChain(k, alpha, dt_s, method, options)
     return FractionalSurfaceChain(k, alpha, dt_s, method, options)

@@ -142,11 +142,13 @@ _FAI_ENUMS: tuple[EnumRow, ...] = (  # choice order is the wire value: append, n
     EnumRow("switching", "SWITCH", ("smooth", "sign"), "switching function"),
     EnumRow("gravity_factor", "GRAV", (None, 1.0, 2.0), "gravity factor of the model",
             ("correct", "as printed")),
+    EnumRow("second_layer", "LAYER2", ("derivative", "d-alpha"), "second layer: S_i' (eq. 30) "
+            "or D^alpha S_i"),
 )
 _FAI_OPTIONS: tuple[OptionRow, ...] = (
     OptionRow("cfe", "cfe_order", "CFE_ORD", 1, MAX_CFE_ORDER, "", "CFE approximation order", True),
     OptionRow("oustaloup", "n", "OUST_N", 1, 20, "", "Oustaloup pole-zero pairs per side", True),
-    OptionRow("gl", "memory_s", "GL_MEM", 0.01, 10.0, "s", "Grunwald-Letnikov memory", False),
+    OptionRow("gl", "memory_s", "GL_MEM", 0.01, 30.0, "s", "Grunwald-Letnikov memory", False),
 )
 _GAIN_ROWS: Mapping[str, tuple[GainRow, ...]] = {
     "fai-hsmc": _FAI_ROWS, "ahsmc": _AHSMC_ROWS, "hsmc": _HSMC_ROWS, "pid": _PID_ROWS,

@@ -54,6 +54,9 @@ def add_tune_parser(sub: Any, controllers: Iterable[str] | Container[str]) -> No
     p.add_argument("--fractional-only", action="store_true",
                    help="fai-hsmc: search alpha in [0.5, 0.95] only, never the integer law (does "
                         "a fractional configuration beat the best alpha = 1 one?)")
+    p.add_argument("--preset", default="default",
+                   help="start from this preset (its unsearched fields are kept; default "
+                        "%(default)s)")
     p.add_argument("--workers", type=int,
                    help="local worker processes (default: every core)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -152,7 +155,7 @@ def _tune(args: argparse.Namespace) -> int:
     try:
         result = tune(args.controller, budget=args.budget, seed=args.seed, backend=backend,
                       onboard=bool(args.out_parm), fractional_only=args.fractional_only,
-                      progress=progress)
+                      progress=progress, preset=args.preset)
     finally:
         if bar is not None:
             bar.close()

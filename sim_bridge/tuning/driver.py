@@ -150,12 +150,14 @@ def tune(
     onboard: bool = False,
     fractional_only: bool = False,
     progress: Progress | None = None,
+    preset: str = "default",
 ) -> TuneResult:
     """Tune ``controller`` with exactly ``budget`` cost evaluations (module docstring);
     ``onboard`` and ``fractional_only`` as in :func:`search_space`."""
     if budget < 1:
         raise ValueError(f"the budget must be at least 1 evaluation, got {budget}")
-    space = search_space(controller, onboard=onboard, fractional_only=fractional_only)
+    space = search_space(controller, onboard=onboard, fractional_only=fractional_only,
+                         preset=preset)
     problem = Problem(space, spec or CostSpec())
     size = population_size(budget, len(space.dims))
     mapper = BudgetedMap(problem, backend, budget, progress)

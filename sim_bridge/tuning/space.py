@@ -259,11 +259,11 @@ _DIMS: Mapping[str, tuple[tuple[Dim, ...], Finish]] = {
 
 
 def search_space(controller: str, *, onboard: bool = False,
-                 fractional_only: bool = False) -> Space:
-    """The search space of ``controller`` (module docstring); ``onboard`` drops dimensions that
-    have no onboard parameter (the Oustaloup band), so the result converts to parameters;
-    ``fractional_only`` (F-AIHSMC) searches ``alpha`` in [0.5, 0.95] only, never the integer
-    law."""
+                 fractional_only: bool = False, preset: str = "default") -> Space:
+    """The search space of ``controller`` (module docstring) around ``preset`` (fields not
+    searched keep its values); ``onboard`` drops dimensions that have no onboard parameter (the
+    Oustaloup band), so the result converts to parameters; ``fractional_only`` (F-AIHSMC)
+    searches ``alpha`` in [0.5, 0.95] only, never the integer law."""
     if controller not in CONTROLLER_NAMES:
         raise ControllerConfigError(
             f"unknown controller {controller!r}: choose from {', '.join(CONTROLLER_NAMES)}"
@@ -276,7 +276,10 @@ def search_space(controller: str, *, onboard: bool = False,
                      else d for d in dims)
     if onboard:
         dims = tuple(d for d in dims if d.onboard)
-    return Space(controller, dims, finish)
+    if preset not in (faihsmc.PRESETS if controller == "fai-hsmc"
+                      else _baseline_presets()[controller]):
+        raise ControllerConfigError(f"unknown preset {preset!r} for {controller}")
+    return Space(controller, dims, finish, preset)
 
 
 def describe(space: Space) -> str:
