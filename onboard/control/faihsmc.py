@@ -158,7 +158,7 @@ PRESETS: dict[str, FaiHsmcConfig] = {
         rho1=3.7612, rho2=62.486, kappa1=12.7171, kappa2=96.4305, alpha=0.8,
         sat_boundary=0.0330667, adapt_deadzone=1.0, leak_per_s=0.01),
         FaiHsmcVariant(fractional="oustaloup", second_layer="d-alpha",
-                       fractional_options=(("band_rad_s", (0.05, 3141.59)),))),
+                       fractional_options=(("w_low_rad_s", 0.05),))),
     # The paper's gains with alpha = 1 and the four corrections (paper-notes section 9): the
     # default before tuning.
     "paper-alpha1": FaiHsmcConfig(FaiHsmcGains(alpha=1.0), FaiHsmcVariant()),

@@ -148,6 +148,8 @@ _FAI_ENUMS: tuple[EnumRow, ...] = (  # choice order is the wire value: append, n
 _FAI_OPTIONS: tuple[OptionRow, ...] = (
     OptionRow("cfe", "cfe_order", "CFE_ORD", 1, MAX_CFE_ORDER, "", "CFE approximation order", True),
     OptionRow("oustaloup", "n", "OUST_N", 1, 20, "", "Oustaloup pole-zero pairs per side", True),
+    OptionRow("oustaloup", "w_low_rad_s", "OUST_WLO", 1e-4, 10.0, "rad/s",
+              "Oustaloup lower band edge (upper: 2 pi / T)", False),
     OptionRow("gl", "memory_s", "GL_MEM", 0.01, 30.0, "s", "Grunwald-Letnikov memory", False),
 )
 _GAIN_ROWS: Mapping[str, tuple[GainRow, ...]] = {

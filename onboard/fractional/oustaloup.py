@@ -27,7 +27,8 @@ DEFAULT_W_LOW_RAD_S = 0.01
 class OustaloupOperator(SosOperator):
     """Streaming Oustaloup ``D^order``: ``n`` (default 5) gives ``2 n + 1`` zero/pole pairs over
     ``band_rad_s = (w_low, w_high)`` (default ``(0.01, 2 pi/dt_s)``). Orders with
-    ``|order| >= 1`` are ``D^n D^frac`` as in :class:`CfeOperator`."""
+    ``|order| >= 1`` are ``D^n D^frac`` as in :class:`CfeOperator`. ``w_low_rad_s`` alone moves
+    the lower edge (an onboard parameter; e.g. the inverse run length); ``band_rad_s`` wins."""
 
     __slots__ = ("n", "band_rad_s")
 
@@ -38,12 +39,13 @@ class OustaloupOperator(SosOperator):
         *,
         n: int = 5,
         band_rad_s: tuple[float, float] | None = None,
+        w_low_rad_s: float = DEFAULT_W_LOW_RAD_S,
     ) -> None:
         order, dt_s = check_order(order), check_period(dt_s)
         self.n = operator.index(n)
         if self.n < 1:
             raise ValueError(f"Oustaloup n must be an integer >= 1, got {self.n}")
-        w_low, w_high = band_rad_s or (DEFAULT_W_LOW_RAD_S, 2.0 * math.pi / dt_s)
+        w_low, w_high = band_rad_s or (w_low_rad_s, 2.0 * math.pi / dt_s)
         w_low, w_high = float(w_low), float(w_high)
         if not (math.isfinite(w_high) and 0.0 < w_low < w_high):
             raise ValueError(

@@ -190,7 +190,8 @@ def _preset_values(controller: str, preset: str) -> dict[str, Any]:
     config = faihsmc.PRESETS[preset]
     out: dict[str, Any] = {f.name: getattr(config.gains, f.name) for f in fields(config.gains)}
     options = dict(config.variant.fractional_options)
-    band = options.get("band_rad_s") or (0.01, OUSTALOUP_W_HIGH_MAX_RAD_S)
+    band = options.get("band_rad_s") or (options.get("w_low_rad_s", 0.01),
+                                          OUSTALOUP_W_HIGH_MAX_RAD_S)
     method = config.variant.fractional
     out.update(
         fractional=method if method in FRACTIONAL_CHOICES else "cfe",
