@@ -85,9 +85,10 @@ class _MissingError(Exception):
 
 
 # --- controller and desk ----------------------------------------------------------------------
-def control_step_us(name: str, steps: int = 5000, repeats: int = 5) -> dict[str, float]:
+def control_step_us(name: str, steps: int = 5000, repeats: int = 5, preset: str = "default",
+                    settings: Mapping[str, Any] | None = None) -> dict[str, float]:
     """Cost of one controller step (us) along a realistic closed-loop state sequence; the first
-    repeat warms up and is not counted."""
+    repeat warms up and is not counted. ``preset``/``settings`` choose the gains."""
     run = run_experiment(make_controller(name), DeskSetup(experiment=1, course="flat"))
     trace = run.trace
     states = [
@@ -99,7 +100,7 @@ def control_step_us(name: str, steps: int = 5000, repeats: int = 5) -> dict[str,
     samples: list[float] = []
     clock = time.perf_counter_ns
     for r in range(repeats + 1):
-        controller = make_controller(name)
+        controller = make_controller(name, preset=preset, settings=settings)
         for state, ref in zip(states, refs, strict=True):
             t0 = clock()
             controller.step(state, ref, 0.002)
@@ -120,6 +121,25 @@ def desk_speed_x_realtime(name: str, repeats: int = 3) -> float:
         if r:
             speeds.append(float(run.trace.t_s[-1]) / (time.perf_counter() - t0))
     return round(statistics.median(speeds), 1)
+
+
+FRACTIONAL_CASES: dict[str, tuple[str, dict[str, Any]]] = {
+    "alpha1-default": ("default", {}),
+    "derivative-cfe3": ("paper", {}),
+    "d-alpha-cfe3": ("paper", {"second_layer": "d-alpha"}),
+    "d-alpha-oustaloup-0.05": ("fractional", {}),
+    "derivative-gl-2s": ("paper", {"fractional": "gl"}),
+    "d-alpha-gl-2s": ("fractional", {"fractional": "gl", "fractional_options": ()}),
+    "d-alpha-gl-20s": ("fractional", {"fractional": "gl",
+                                      "fractional_options": (("memory_s", 20.0),)}),
+}
+"""F-AIHSMC configurations timed by ``fai_fractional_step_us`` (docs/fractional.md)."""
+
+
+def fai_fractional_step_us() -> dict[str, Any]:
+    """``control_step_us`` of F-AIHSMC per second layer and operator (3 x 2000 steps)."""
+    return {case: control_step_us("fai-hsmc", 2000, 3, preset, settings)
+            for case, (preset, settings) in FRACTIONAL_CASES.items()}
 
 
 def _per_controller(fn: Callable[[str], Any]) -> Callable[[], dict[str, Any]]:
@@ -147,6 +167,9 @@ def _serve_alone() -> float:
 register("control_step_us", "us per Controller.step (p50/p99), 5 x 5000 steps along a desk "
          "closed-loop state sequence, per controller, after a warm-up pass",
          _per_controller(control_step_us))
+register("fai_fractional_step_us", "us per FaiHsmc.step (p50/p99) by second layer and "
+         "operator (bench/run.py FRACTIONAL_CASES), 3 x 2000 steps after a warm-up",
+         fai_fractional_step_us)
 register("desk_speed_x_realtime", "simulated s per wall s, in-process desk experiment 1 (paper "
          "course, 500 Hz, ideal sensing: plant + controller), per controller, median of 3",
          _per_controller(desk_speed_x_realtime))

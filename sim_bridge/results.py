@@ -6,7 +6,7 @@ desk, and a plain account of where the simulation agrees with the paper.
     python -m sim_bridge.results --render-only   # rewrite the text from docs/results.json
 
 Uses ``docs/gains/<controller>.toml`` when present (as written by ``spherepilot-sim tune``).
-Default size: compare 3 experiments x 4 controllers, 15 ablation variants x 3 experiments,
+Default size: compare 3 experiments x 4 controllers, 17 ablation variants x 3 experiments,
 robustness 10 samples (plant family), 4 (noise family) and 6 (combined: both at once) x 4
 controllers x 6 speeds.
 """
@@ -84,6 +84,12 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     figures = compare.write_compare_figures(cmp_run, out.figures)
     cmp_text = compare.compare_text(cmp_run, cmp_doc)
     _stage("compare", started)
+    from sim_bridge.results_fractional import fractional_document
+
+    fractional_doc = fractional_document(cmp_run.results, size.experiments, out.figures,
+                                         workers or 1)
+    figures.append(Path(fractional_doc["figure"]))
+    _stage("fractional", started)
     variants = ablate.select_variants(size.variants)
     abl = ablate.run_ablation(size.experiments, variants, workers=workers, keep_traces=True,
                               quiet=False)
@@ -99,6 +105,7 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     return {"compare": cmp_doc, "compare_text": cmp_text, "gains": dict(
                 (n, g.source) for n, g in cmp_run.gains.items()),
             "ablate": abl_doc, "robustness": rob, "tuning": tuning, "figures": figures,
+            "fractional": fractional_doc,
             "wall_s": time.perf_counter() - started, "size": size}
 
 

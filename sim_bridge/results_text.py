@@ -146,4 +146,8 @@ def results_markdown(data: Mapping[str, Any], md_dir: Path) -> str:
         + _figures(data["figures"], md_dir, "ablate"),
         _robustness(data, md_dir),
     ]
+    if "fractional" in data:  # absent from a results.json written before issue 15
+        from sim_bridge.results_fractional import fractional_markdown
+
+        sections.append(fractional_markdown(data["fractional"], md_dir))
     return "\n\n".join(s.strip("\n") for s in sections) + "\n"

@@ -58,6 +58,10 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("balance-printed", "balance angle as printed (eq. 13)", (("balance", "printed"),)),
     Variant("paper-alpha1", "the paper's gains at alpha = 1, corrected law (preset paper-alpha1)",
             preset="paper-alpha1"),
+    Variant("fractional", "alpha < 1 with the d-alpha second layer (preset fractional, "
+            "docs/fractional.md)", preset="fractional"),
+    Variant("d-alpha-0.65", "alpha = 0.65, CFE order 3, second layer D^a S_i (docs/fractional.md)",
+            (("alpha", 0.65), ("fractional", "cfe"), ("second_layer", "d-alpha"))),
     Variant("paper-printed", "the paper's gains (alpha = 0.65, CFE-3) and law as printed",
             preset="paper-printed"),
 )
