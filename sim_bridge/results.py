@@ -84,10 +84,12 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     figures = compare.write_compare_figures(cmp_run, out.figures)
     cmp_text = compare.compare_text(cmp_run, cmp_doc)
     _stage("compare", started)
+    from sim_bridge.results_band import band_document
     from sim_bridge.results_fractional import fractional_document
 
     fractional_doc = fractional_document(cmp_run.results, size.experiments, out.figures,
                                          workers or 1)
+    fractional_doc["band"] = band_document(cmp_run.results)
     figures.append(Path(fractional_doc["figure"]))
     _stage("fractional", started)
     variants = ablate.select_variants(size.variants)

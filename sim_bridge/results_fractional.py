@@ -111,4 +111,18 @@ def fractional_markdown(doc: Mapping[str, Any], md_dir: Path) -> str:
         f"The `{PRESET}` preset beside every compared controller:\n\n"
         + "\n".join(f"- {line}" for line in verdict(doc["versus"]))
         + "\n\n```text\n" + versus_table(doc["versus"]) + "\n```",
+        *_band_section(doc),
     ])
+
+
+def _band_section(doc: Mapping[str, Any]) -> list[str]:
+    if "band" not in doc:
+        return []
+    from sim_bridge.results_band import band_findings, band_table
+
+    return ["### 5b. Stage-1 t_r against the convergence definition\n\n"
+            "The paper does not define convergence. Stage-1 t_r of the compare runs for each "
+            "band and hold time (raw e_x; the findings also try the paper's Savitzky-Golay "
+            "smoothing), beside the published t_r:\n\n"
+            + "\n".join(f"- {line}" for line in band_findings(doc["band"])),
+            "```text\n" + band_table(doc["band"]) + "\n```"]
