@@ -54,7 +54,8 @@ def _response(order: float, method: str, options: Mapping[str, Any], w: np.ndarr
         return np.ones_like(w, dtype=complex)
     if method == "ideal":
         return (1j * w) ** order
-    return make_operator(order, DT_S, method, **dict(options)).frequency_response(w)
+    operator: Any = make_operator(order, DT_S, method, **dict(options))
+    return operator.frequency_response(w)
 
 
 def layer_response(form: str, alpha: float, method: str, options: Mapping[str, Any],
@@ -129,7 +130,8 @@ def held_document(alphas: Sequence[float] = ALPHAS,
             for name in ("integer",) if alpha == 1.0 else operators:
                 method, options = OPERATORS.get(name, ("cfe", ()))
                 rows.append({"form": form, "alpha": alpha, "operator": name,
-                             "held": held_error_response(form, alpha, method, options)})
+                             "held": held_error_response(form, alpha, method,
+                                                         dict(options))})
     return {"times_s": list(HELD_AT_S), "rows": rows}
 
 
@@ -198,7 +200,7 @@ CHECK_OPERATORS = ("cfe-3", "gl-2s", "gl-20s", "oustaloup-0.05")
 def check_jobs(experiments: Sequence[int], preset: str = "paper",
                operators: Sequence[str] = CHECK_OPERATORS) -> list[GridJob]:
     """The closed-loop check: ``preset``'s gains x second layer x operator x experiment."""
-    jobs = []
+    jobs: list[GridJob] = []
     for form in FORMS:
         for name in operators:
             method, options = OPERATORS[name]
