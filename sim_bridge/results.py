@@ -35,6 +35,8 @@ class Size:
     speeds_m_s: tuple[float, ...] = SPEEDS_M_S
     experiments: tuple[int, ...] = (1, 2, 3)
     variants: tuple[str, ...] | None = None  # None: all
+    fractional_operators: tuple[str, ...] | None = None
+    """Operators of section 5's closed-loop check (None: all of study_fractional's)."""
 
     def family_seeds(self) -> tuple[tuple[str, int], ...]:
         """(family, samples) of the robustness families that run."""
@@ -43,7 +45,8 @@ class Size:
 
 
 QUICK = Size(plant_seeds=2, noise_seeds=1, combined_seeds=1, speeds_m_s=(3.0, 5.0),
-             experiments=(1,), variants=("cfe-0.65", "adapt-off"))
+             experiments=(1,), variants=("cfe-0.65", "adapt-off"),
+             fractional_operators=("cfe-3",))
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,7 +91,7 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     from sim_bridge.results_fractional import fractional_document
 
     fractional_doc = fractional_document(cmp_run.results, size.experiments, out.figures,
-                                         workers or 1)
+                                         workers or 1, size.fractional_operators)
     fractional_doc["band"] = band_document(cmp_run.results)
     figures.append(Path(fractional_doc["figure"]))
     _stage("fractional", started)
@@ -127,7 +130,9 @@ def load_data(path: Path) -> dict[str, Any]:
     size = data["size"]
     data["size"] = Size(size["plant_seeds"], size["noise_seeds"], size.get("combined_seeds", 0),
                         tuple(size["speeds_m_s"]), tuple(size["experiments"]),
-                        None if size["variants"] is None else tuple(size["variants"]))
+                        None if size["variants"] is None else tuple(size["variants"]),
+                        None if size.get("fractional_operators") is None
+                        else tuple(size["fractional_operators"]))
     data["figures"] = [Path(f) for f in data["figures"]]
     return data
 

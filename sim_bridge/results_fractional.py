@@ -29,15 +29,17 @@ def _row(label: str, res: GridResult) -> dict[str, Any]:
 
 
 def fractional_document(compare_results: Sequence[GridResult], experiments: Sequence[int],
-                        figures_dir: Path, workers: int) -> dict[str, Any]:
+                        figures_dir: Path, workers: int,
+                        operators: Sequence[str] | None = None) -> dict[str, Any]:
     """Run section 5: the preset on ``experiments`` beside the compare runs, the closed-loop
-    check, the response tables and the figure."""
+    check (``operators``, default all), the response tables and the figure."""
     jobs = [GridJob("fai-hsmc", DeskSetup(experiment=e, course="paper", sensors="ideal"),
                     preset=PRESET, label=f"fai-hsmc {PRESET}") for e in experiments]
     versus = [_row(f"fai-hsmc {PRESET}", r) for r in run_grid(jobs, workers, None)]
     versus += [_row(f"{r.job.controller} {r.job.label}", r) for r in compare_results]
     return {"stiffness": sf.response_document(), "held": sf.held_document(),
-            "check": sf.run_check(experiments, workers=workers),
+            "check": sf.run_check(experiments, workers=workers,
+                                  operators=operators or sf.CHECK_OPERATORS),
             "versus": versus, "figure": str(sf.plot_responses(figures_dir / FIGURE))}
 
 
