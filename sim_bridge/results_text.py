@@ -25,7 +25,9 @@ WHY = """\
   constant gain below its narrow band, so `D^-alpha` gives no true integral action (paper-notes
   section 4); the default preset therefore runs alpha = 1, and tuning with alpha searched in
   [0.5, 1] (section 0) keeps it there. The `*-0.65` ablation rows show what each realisation of
-  alpha = 0.65 does with the base's gains.
+  alpha = 0.65 does with the base's gains. Section 5 (issue 15) separates operator accuracy from
+  structure: the printed second layer `S_i'` has no position stiffness for alpha < 1 with any
+  operator, and the `d-alpha` second layer (`D^alpha S_i`, preset `fractional`) restores it.
 - **The baselines are reconstructions.** AHSMC and HSMC are not specified in the paper (its
   refs. [20]-[22] were not found); ours follow the closest public source (paper-notes
   section 5), with gains chosen for this plant, and PID is ours. A ranking here is a statement
