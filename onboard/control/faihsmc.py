@@ -150,15 +150,17 @@ PRESETS: dict[str, FaiHsmcConfig] = {
         k1=0.969454, k2=2.98991, c1=33.5047, c2=9.89664, eps1=27.2588, eps2=5.04872,
         rho1=3.7612, rho2=62.486, kappa1=12.7171, kappa2=96.4305, alpha=1.0,
         sat_boundary=0.0330667, adapt_deadzone=1.0, leak_per_s=0.01), FaiHsmcVariant()),
-    # alpha < 1 with the "d-alpha" second layer (docs/fractional.md), Oustaloup down to the
-    # inverse run length (0.05 rad/s for 20 s). Start of its tuning: the default's gains at
-    # alpha = 0.8 (the same law at alpha = 1).
+    # alpha < 1 with the "d-alpha" second layer (docs/fractional.md). Tuned
+    # (docs/gains/fai-hsmc-fractional.toml: tune --preset fractional --fractional-only, budget
+    # 200, seed 0, the same cost as every preset; started from the default's gains at alpha 0.8,
+    # Oustaloup from 0.05 rad/s): cost 20.9 against the alpha = 1 default's 26.4. The tuner chose
+    # the paper's operator, CFE order 3: with k^2 e explicit, the stiffness needs no accurate
+    # operator. Dead zone and leakage as the default's (unsearched).
     "fractional": FaiHsmcConfig(FaiHsmcGains(
-        k1=0.969454, k2=2.98991, c1=33.5047, c2=9.89664, eps1=27.2588, eps2=5.04872,
-        rho1=3.7612, rho2=62.486, kappa1=12.7171, kappa2=96.4305, alpha=0.8,
-        sat_boundary=0.0330667, adapt_deadzone=1.0, leak_per_s=0.01),
-        FaiHsmcVariant(fractional="oustaloup", second_layer="d-alpha",
-                       fractional_options=(("w_low_rad_s", 0.05),))),
+        k1=1.89651, k2=4.52317, c1=0.56547, c2=0.366519, eps1=12.401, eps2=6.88116,
+        rho1=52.9622, rho2=77.7973, kappa1=52.8739, kappa2=99.4538, alpha=0.795944,
+        sat_boundary=0.447759, adapt_deadzone=1.0, leak_per_s=0.01),
+        FaiHsmcVariant(fractional="cfe", second_layer="d-alpha")),
     # The paper's gains with alpha = 1 and the four corrections (paper-notes section 9): the
     # default before tuning.
     "paper-alpha1": FaiHsmcConfig(FaiHsmcGains(alpha=1.0), FaiHsmcVariant()),
