@@ -91,7 +91,8 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     from sim_bridge.results_fractional import fractional_document
 
     fractional_doc = fractional_document(cmp_run.results, size.experiments, out.figures,
-                                         workers or 1, size.fractional_operators)
+                                         workers or 1, size.fractional_operators,
+                                         size.plant_seeds, size.speeds_m_s)
     fractional_doc["band"] = band_document(cmp_run.results)
     figures.append(Path(fractional_doc["figure"]))
     _stage("fractional", started)

@@ -30,14 +30,26 @@ def _row(label: str, res: GridResult) -> dict[str, Any]:
 
 def fractional_document(compare_results: Sequence[GridResult], experiments: Sequence[int],
                         figures_dir: Path, workers: int,
-                        operators: Sequence[str] | None = None) -> dict[str, Any]:
+                        operators: Sequence[str] | None = None,
+                        plant_seeds: int = 0,
+                        speeds_m_s: Sequence[float] = ()) -> dict[str, Any]:
     """Run section 5: the preset on ``experiments`` beside the compare runs, the closed-loop
-    check (``operators``, default all), the response tables and the figure."""
+    check (``operators``, default all), the response tables and the figure, and (with
+    ``plant_seeds``) the preset in the robustness study's plant family at ``speeds_m_s``."""
     jobs = [GridJob("fai-hsmc", DeskSetup(experiment=e, course="paper", sensors="ideal"),
                     preset=PRESET, label=f"fai-hsmc {PRESET}") for e in experiments]
     versus = [_row(f"fai-hsmc {PRESET}", r) for r in run_grid(jobs, workers, None)]
     versus += [_row(f"{r.job.controller} {r.job.label}", r) for r in compare_results]
+    robustness = None
+    if plant_seeds > 0 and speeds_m_s:
+        from sim_bridge.desk_grid import Gains
+        from sim_bridge.study_robustness import run_robustness
+
+        robustness = run_robustness(("fai-hsmc",), speeds_m_s, plant_seeds, families=("plant",),
+                                    workers=workers, gains={"fai-hsmc": Gains(
+                                        PRESET, (), f"preset {PRESET}")})
     return {"stiffness": sf.response_document(), "held": sf.held_document(),
+            "robustness": robustness,
             "check": sf.run_check(experiments, workers=workers,
                                   operators=operators or sf.CHECK_OPERATORS),
             "versus": versus, "figure": str(sf.plot_responses(figures_dir / FIGURE))}
@@ -113,8 +125,19 @@ def fractional_markdown(doc: Mapping[str, Any], md_dir: Path) -> str:
         f"The `{PRESET}` preset beside every compared controller:\n\n"
         + "\n".join(f"- {line}" for line in verdict(doc["versus"]))
         + "\n\n```text\n" + versus_table(doc["versus"]) + "\n```",
+        *_robustness_section(doc),
         *_band_section(doc),
     ])
+
+
+def _robustness_section(doc: Mapping[str, Any]) -> list[str]:
+    if not doc.get("robustness"):
+        return []
+    from sim_bridge.study_robustness import robustness_tables
+
+    return [f"The `{PRESET}` preset in the robustness study's plant family (the same samples "
+            "as section 4; its `fai-hsmc` rows there are the alpha = 1 default):\n\n"
+            "```text\n" + robustness_tables(doc["robustness"]) + "\n```"]
 
 
 def _band_section(doc: Mapping[str, Any]) -> list[str]:
