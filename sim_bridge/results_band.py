@@ -33,13 +33,23 @@ def band_document(results: Sequence[GridResult]) -> dict[str, Any]:
         published = paper.get((res.job.setup.experiment, res.job.controller))
         for smooth in (False, True):
             e_x = tracking_errors(res.trace, smooth=smooth)[0]
-            grid = [[convergence_time_s(t, e_x, 0.0, Band(b, h), end_s=exp.stage1_end_s)
-                     for h in HOLDS_S] for b in BANDS_M]
+            grid = [[_t_r(t, e_x, b, h, exp.stage1_end_s) for h in HOLDS_S] for b in BANDS_M]
             rows.append({"controller": res.job.controller,
                          "experiment": res.job.setup.experiment, "smooth": smooth,
                          "t_r_s": grid, "paper_t_r_s":
                          None if published is None else published["stage1"]["t_r_s"]})
     return {"bands_m": list(BANDS_M), "holds_s": list(HOLDS_S), "rows": rows}
+
+
+def _t_r(t: np.ndarray, e_x: np.ndarray, band_m: float, hold_s: float,
+         end_s: float) -> float | None:
+    """``convergence_time_s`` from t = 0, counted only once ``|e_x|`` has left the band (the
+    robot starts on its reference, inside every band)."""
+    outside = np.flatnonzero(np.abs(e_x) > band_m)
+    if outside.size == 0:
+        return 0.0
+    t_r = convergence_time_s(t, e_x, float(t[outside[0]]), Band(band_m, hold_s), end_s=end_s)
+    return None if t_r is None else t_r + float(t[outside[0]])
 
 
 def best_definitions(doc: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -82,9 +92,37 @@ def band_table(doc: Mapping[str, Any]) -> str:
     return render_table(head, body)
 
 
+def _ranking_line(doc: Mapping[str, Any]) -> str | None:
+    """In how many (experiment, band, hold) cells F-AIHSMC's raw t_r is the shortest of the
+    controllers the paper published, as in the paper."""
+    raw = [r for r in doc["rows"] if not r["smooth"] and r["paper_t_r_s"] is not None]
+    by_exp: dict[int, list[Mapping[str, Any]]] = {}
+    for r in raw:
+        by_exp.setdefault(r["experiment"], []).append(r)
+    total = agree = 0
+    for rows in by_exp.values():
+        fai = next((r for r in rows if r["controller"] == "fai-hsmc"), None)
+        others = [r for r in rows if r is not fai]
+        if fai is None or not others:
+            continue
+        for i in range(len(doc["bands_m"])):
+            for j in range(len(doc["holds_s"])):
+                mine = fai["t_r_s"][i][j]
+                if mine is None:
+                    continue
+                total += 1
+                agree += all(o["t_r_s"][i][j] is None or mine < o["t_r_s"][i][j]
+                             for o in others)
+    if not total:
+        return None
+    return (f"F-AIHSMC has the shortest t_r (the paper's ranking) in {agree} of {total} "
+            "(experiment, band, hold) cells where it converges.")
+
+
 def band_findings(doc: Mapping[str, Any]) -> list[str]:
-    """Which definition comes closest to the paper's ``t_r``, per controller."""
-    lines = []
+    """Which definition comes closest to the paper's ``t_r``, per controller, and whether any
+    gives the paper's ranking."""
+    lines = [line for line in [_ranking_line(doc)] if line]
     for b in best_definitions(doc):
         kind = "Savitzky-Golay smoothed" if b["smooth"] else "raw"
         if b["worst_diff_s"] is None:
