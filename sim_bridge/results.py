@@ -6,7 +6,7 @@ desk, and a plain account of where the simulation agrees with the paper.
     python -m sim_bridge.results --render-only   # rewrite the text from docs/results.json
 
 Uses ``docs/gains/<controller>.toml`` when present (as written by ``spherepilot-sim tune``).
-Default size: compare 3 experiments x 4 controllers, 15 ablation variants x 3 experiments,
+Default size: compare 3 experiments x 4 controllers, 17 ablation variants x 3 experiments,
 robustness 10 samples (plant family), 4 (noise family) and 6 (combined: both at once) x 4
 controllers x 6 speeds.
 """
@@ -35,6 +35,8 @@ class Size:
     speeds_m_s: tuple[float, ...] = SPEEDS_M_S
     experiments: tuple[int, ...] = (1, 2, 3)
     variants: tuple[str, ...] | None = None  # None: all
+    fractional_operators: tuple[str, ...] | None = None
+    """Operators of section 5's closed-loop check (None: all of study_fractional's)."""
 
     def family_seeds(self) -> tuple[tuple[str, int], ...]:
         """(family, samples) of the robustness families that run."""
@@ -43,7 +45,8 @@ class Size:
 
 
 QUICK = Size(plant_seeds=2, noise_seeds=1, combined_seeds=1, speeds_m_s=(3.0, 5.0),
-             experiments=(1,), variants=("cfe-0.65", "adapt-off"))
+             experiments=(1,), variants=("cfe-0.65", "adapt-off"),
+             fractional_operators=("cfe-3",))
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,6 +87,15 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     figures = compare.write_compare_figures(cmp_run, out.figures)
     cmp_text = compare.compare_text(cmp_run, cmp_doc)
     _stage("compare", started)
+    from sim_bridge.results_band import band_document
+    from sim_bridge.results_fractional import fractional_document
+
+    fractional_doc = fractional_document(cmp_run.results, size.experiments, out.figures,
+                                         workers or 1, size.fractional_operators,
+                                         size.plant_seeds, size.speeds_m_s)
+    fractional_doc["band"] = band_document(cmp_run.results)
+    figures.append(Path(fractional_doc["figure"]))
+    _stage("fractional", started)
     variants = ablate.select_variants(size.variants)
     abl = ablate.run_ablation(size.experiments, variants, workers=workers, keep_traces=True,
                               quiet=False)
@@ -99,6 +111,7 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     return {"compare": cmp_doc, "compare_text": cmp_text, "gains": dict(
                 (n, g.source) for n, g in cmp_run.gains.items()),
             "ablate": abl_doc, "robustness": rob, "tuning": tuning, "figures": figures,
+            "fractional": fractional_doc,
             "wall_s": time.perf_counter() - started, "size": size}
 
 
@@ -118,7 +131,9 @@ def load_data(path: Path) -> dict[str, Any]:
     size = data["size"]
     data["size"] = Size(size["plant_seeds"], size["noise_seeds"], size.get("combined_seeds", 0),
                         tuple(size["speeds_m_s"]), tuple(size["experiments"]),
-                        None if size["variants"] is None else tuple(size["variants"]))
+                        None if size["variants"] is None else tuple(size["variants"]),
+                        None if size.get("fractional_operators") is None
+                        else tuple(size["fractional_operators"]))
     data["figures"] = [Path(f) for f in data["figures"]]
     return data
 

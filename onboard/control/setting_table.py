@@ -165,11 +165,15 @@ FAI_ENUMS: tuple[EnumRow, ...] = (  # choice order is the wire value: append, ne
     EnumRow("switching", "SWITCH", ("smooth", "sign"), "switching function"),
     EnumRow("gravity_factor", "GRAV", (None, 1.0, 2.0), "gravity factor of the model",
             ("correct", "as printed")),
+    EnumRow("second_layer", "LAYER2", ("derivative", "d-alpha"), "second layer: S_i' (eq. 30) "
+            "or D^alpha S_i"),
 )
 FAI_OPTIONS: tuple[OptionRow, ...] = (
     OptionRow("cfe", "cfe_order", "CFE_ORD", 1, MAX_CFE_ORDER, "", "CFE approximation order", True),
     OptionRow("oustaloup", "n", "OUST_N", 1, 20, "", "Oustaloup pole-zero pairs per side", True),
-    OptionRow("gl", "memory_s", "GL_MEM", 0.01, 10.0, "s", "Grunwald-Letnikov memory", False),
+    OptionRow("oustaloup", "w_low_rad_s", "OUST_WLO", 1e-4, 10.0, "rad/s",
+              "Oustaloup lower band edge (upper: 2 pi / T)", False),
+    OptionRow("gl", "memory_s", "GL_MEM", 0.01, 30.0, "s", "Grunwald-Letnikov memory", False),
 )
 FAI_BANDS: tuple[BandRow, ...] = (
     BandRow("oustaloup", "band_rad_s", 1e-4, 1e5, "rad/s", "Oustaloup design band (w_low, w_high)"),

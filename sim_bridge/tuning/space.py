@@ -190,7 +190,8 @@ def _preset_values(controller: str, preset: str) -> dict[str, Any]:
     config = faihsmc.PRESETS[preset]
     out: dict[str, Any] = {f.name: getattr(config.gains, f.name) for f in fields(config.gains)}
     options = dict(config.variant.fractional_options)
-    band = options.get("band_rad_s") or (0.01, OUSTALOUP_W_HIGH_MAX_RAD_S)
+    band = options.get("band_rad_s") or (options.get("w_low_rad_s", 0.01),
+                                          OUSTALOUP_W_HIGH_MAX_RAD_S)
     method = config.variant.fractional
     out.update(
         fractional=method if method in FRACTIONAL_CHOICES else "cfe",
@@ -259,11 +260,11 @@ _DIMS: Mapping[str, tuple[tuple[Dim, ...], Finish]] = {
 
 
 def search_space(controller: str, *, onboard: bool = False,
-                 fractional_only: bool = False) -> Space:
-    """The search space of ``controller`` (module docstring); ``onboard`` drops dimensions that
-    have no onboard parameter (the Oustaloup band), so the result converts to parameters;
-    ``fractional_only`` (F-AIHSMC) searches ``alpha`` in [0.5, 0.95] only, never the integer
-    law."""
+                 fractional_only: bool = False, preset: str = "default") -> Space:
+    """The search space of ``controller`` (module docstring) around ``preset`` (fields not
+    searched keep its values); ``onboard`` drops dimensions that have no onboard parameter (the
+    Oustaloup band), so the result converts to parameters; ``fractional_only`` (F-AIHSMC)
+    searches ``alpha`` in [0.5, 0.95] only, never the integer law."""
     if controller not in CONTROLLER_NAMES:
         raise ControllerConfigError(
             f"unknown controller {controller!r}: choose from {', '.join(CONTROLLER_NAMES)}"
@@ -276,7 +277,10 @@ def search_space(controller: str, *, onboard: bool = False,
                      else d for d in dims)
     if onboard:
         dims = tuple(d for d in dims if d.onboard)
-    return Space(controller, dims, finish)
+    if preset not in (faihsmc.PRESETS if controller == "fai-hsmc"
+                      else _baseline_presets()[controller]):
+        raise ControllerConfigError(f"unknown preset {preset!r} for {controller}")
+    return Space(controller, dims, finish, preset)
 
 
 def describe(space: Space) -> str:
