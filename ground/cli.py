@@ -1,4 +1,4 @@
-"""``spherepilot-gcs``: the ground-station command line (interfaces.md).
+"""``spherepilot-gcs``: the ground-station command line (docs/interfaces.md).
 
 It speaks only MAVLink to the vehicle (it never imports ``onboard``) and works with any
 MAVLink 2 vehicle for the generic parts. Each subcommand is one ``_add_<name>(sub)`` function

@@ -1,6 +1,6 @@
 """What every ``spherepilot-gcs`` subcommand shares: link options, connecting, output.
 
-Output rule (interfaces.md): with ``--json`` exactly one JSON document on stdout; progress
+Output rule (docs/interfaces.md): with ``--json`` exactly one JSON document on stdout; progress
 (``--verbose``) and errors on stderr; errors are one line.
 """
 

@@ -4,7 +4,7 @@ file) through MAVLink.
 ``run`` (against whatever vehicle ``--master`` reaches): open ONE link for the whole run (the
 vehicle's GCS failsafe holds it when our heartbeat stops), start a catalog run, log a tlog of
 both directions (``Link.add_listener``), optionally set ``CTL_TYPE``, raise the telemetry rates,
-upload the speed profile (MAV_CMD_DO_CHANGE_SPEED + MAV_CMD_NAV_DELAY, see interfaces.md), arm
+upload the speed profile (MAV_CMD_DO_CHANGE_SPEED + MAV_CMD_NAV_DELAY, see docs/interfaces.md), arm
 (retrying while the estimator is not ready), AUTO, wait for the mission to end, HOLD, disarm,
 compute the indicators from the tlog and close the run (complete / failed / aborted).
 ``run --profile FILE`` does the same with a speed-profile file (``ground.profile``: timed and
@@ -87,7 +87,7 @@ def say(text: str) -> None:
 
 
 def mission_items(speed_m_s: float, duration_s: float) -> list[MissionItem]:
-    """One timed segment (interfaces.md / the onboard mission codec's encoding)."""
+    """One timed segment (docs/interfaces.md / the onboard mission codec's encoding)."""
     return [
         MissionItem(mavlink2.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=speed_m_s, param3=-1.0),
         MissionItem(mavlink2.MAV_CMD_NAV_DELAY, param1=duration_s, param2=-1.0, param3=-1.0,

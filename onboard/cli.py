@@ -1,6 +1,6 @@
 """``spherepilot-onboard``: the onboard autopilot service and its hardware tools.
 
-Subcommands (interfaces.md): ``probe`` (the bring-up tool) and ``run`` (the autopilot). Each
+Subcommands (docs/interfaces.md): ``probe`` (the bring-up tool) and ``run`` (the autopilot). Each
 subcommand is one ``_add_<name>(subparsers)`` function that sets ``handler``; the device options
 shared by every subcommand that opens hardware are added by :func:`add_device_options` and
 resolved by :func:`load_devices`.

@@ -1,5 +1,5 @@
 """Which devices the onboard process opens: the ``[devices]`` table of the configuration file,
-or the endpoints JSON written by ``spherepilot-sim serve`` (interfaces.md).
+or the endpoints JSON written by ``spherepilot-sim serve`` (docs/interfaces.md).
 
 Configuration file (TOML; other top-level tables belong to other parts and are ignored here,
 ``[devices]`` itself is validated strictly)::

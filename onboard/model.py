@@ -1,4 +1,4 @@
-"""The paper's standard dynamic model of linear motion (eq. 1-13), as corrected in paper-notes.
+"""The paper's standard dynamic model of linear motion (eq. 1-13), as corrected in docs/paper.md.
 
 Rows are the theta- and phi-equations (row 1 in torque units, i.e. the x-equation scaled by R):
 
@@ -7,7 +7,7 @@ Rows are the theta- and phi-equations (row 1 in torque units, i.e. the x-equatio
      m3 L cos(phi) xdd + (m3 L^2 + I2 + I3) phidd + k_g m3 g L sin(phi) = tau + tau_c
 
 with ``k_g`` the gravity factor (1 correct, 2 as printed in eq. 1). Plain floats throughout:
-2x2 work is several times faster without numpy's call overhead (paper-notes section 9).
+2x2 work is several times faster without numpy's call overhead (docs/paper.md section 9).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ AIR_DENSITY_KG_M3 = 1.225
 
 @dataclass(frozen=True, slots=True)
 class RobotParams:
-    """BYQ-GS parameters in SI units (paper Table 1 plus the estimates of paper-notes section 6)."""
+    """BYQ-GS parameters in SI units (paper Table 1 plus the estimates of docs/paper.md s. 6)."""
 
     total_mass_kg: float = 10.0
     pendulum_mass_kg: float = 6.9
@@ -63,7 +63,7 @@ class NominalModel:
     """The controller's model of the robot: M(q), N(q, qd), friction, drag, f, g, balance angle.
 
     ``gravity_factor`` is 1 (correct) or 2 (eq. 1 as printed). ``with_friction`` folds rolling
-    resistance, joint viscous friction and drag into ``f`` (paper-notes section 9, the working
+    resistance, joint viscous friction and drag into ``f`` (docs/paper.md section 9, the working
     feed-forward); without it ``f = -M^-1 N`` as in eq. 11 and ``compensation_torque_nm`` gives the
     printed eq. 8 term instead.
     """
@@ -163,7 +163,7 @@ class NominalModel:
 
     # --- eq. 13 ------------------------------------------------------------------------------
     def balance_angle_rad(self, xd_m_s: float, *, include_drag: bool = True) -> float:
-        """Steady-speed pendulum angle (corrected eq. 13, paper-notes section 9):
+        """Steady-speed pendulum angle (corrected eq. 13, docs/paper.md section 9):
         ``asin((delta M g sgn(v) + R F_drag(v)) / (k_g m3 g L))`` (forward when moving forward)."""
         p = self.params
         sgn = smooth_sign(xd_m_s, self.sign_width_m_s)

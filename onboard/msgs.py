@@ -1,6 +1,6 @@
 """Typed messages passed between the parts of the autopilot.
 
-Frames and signs follow paper-notes section 1: ``x`` is the forward displacement of the shell
+Frames and signs follow docs/paper.md section 1: ``x`` is the forward displacement of the shell
 centre (m), positive forward; ``phi`` is the ABSOLUTE pendulum swing angle from the vertical
 (rad), positive when swung forward.
 """

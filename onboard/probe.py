@@ -2,7 +2,7 @@
 
 The bring-up tool: it asks each drive for its bus voltage, listens for ``seconds`` and reports
 per device whether it was found, its message rates over the listening window, its errors and
-its last values, as the JSON of interfaces.md (plus extra keys) or as a table. A device that
+its last values, as the JSON of docs/interfaces.md (plus extra keys) or as a table. A device that
 cannot be opened is reported ``found: false`` with an ``error`` string; probing never fails
 because a device is missing.
 """

@@ -3,7 +3,7 @@
 Wires a vcan hub CHILD PROCESS and this process's python-can client of it (or, with
 ``BridgeConfig.can``, any python-can bus: :mod:`sim_bridge.sim_can`), the
 :class:`~sim_bridge.simulation.Simulation` (plant, course, drives, IMU, RTK, faults), two
-pseudo-terminals and a clock, then publishes the endpoints (interfaces.md)::
+pseudo-terminals and a clock, then publishes the endpoints (docs/interfaces.md)::
 
     {"can": {"interface": "spherepilot_vcan", "channel": "127.0.0.1:PORT"},
      "imu": {"port": "/dev/pts/N", "baud": 921600}, "rtk": {"port": "/dev/pts/M", "baud": 115200},

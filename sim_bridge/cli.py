@@ -1,4 +1,4 @@
-"""``spherepilot-sim``: the simulator and the desk experiments (interfaces.md).
+"""``spherepilot-sim``: the simulator and the desk experiments (docs/interfaces.md).
 
 Exit status: 0 success (no convergence is a result, not a failure), 1 the operation failed,
 2 bad usage or bad input (one line on stderr).
@@ -36,7 +36,8 @@ class _ControllerNames:
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (interfaces.md): ``spherepilot-sim: error: ...``, exit 2."""
+    """argparse with one-line errors (docs/interfaces.md):
+    ``spherepilot-sim: error: ...``, exit 2."""
 
     def error(self, message: str) -> typing.NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")

@@ -20,14 +20,14 @@ COMMAND = "make results"  # runs python -m sim_bridge.results
 WHY = """\
 - **The law as printed.** {printed} The ablation rows `torque-previous`, `adapt-printed`,
   `gravity-2`, `ff-printed` and `balance-printed` put back one printed form at a time and show
-  which of them cost convergence or the robot (paper-notes section 9 explains each).
+  which of them cost convergence or the robot (docs/paper.md section 9 explains each).
 - **The fractional operator.** The paper's alpha = 0.65 with the order-3 CFE is nearly a
-  constant gain below its narrow band, so `D^-alpha` gives no true integral action (paper-notes
+  constant gain below its narrow band, so `D^-alpha` gives no true integral action (docs/paper.md
   section 4); the default preset therefore runs alpha = 1, and tuning with alpha searched in
   [0.5, 1] (section 0) keeps it there. The `*-0.65` ablation rows show what each realisation of
   alpha = 0.65 does with the base's gains.
 - **The baselines are reconstructions.** AHSMC and HSMC are not specified in the paper (its
-  refs. [20]-[22] were not found); ours follow the closest public source (paper-notes
+  refs. [20]-[22] were not found); ours follow the closest public source (docs/paper.md
   section 5), with gains chosen for this plant, and PID is ours. A ranking here is a statement
   about these controllers, not about the paper's.
 - **Gains.** The paper's gains were tuned on the real robot by pattern search; in simulation
@@ -35,7 +35,7 @@ WHY = """\
   budget (section 0, `docs/gains/`); the paper's own F-AIHSMC gains are the `paper-alpha1`
   ablation row.
 - **The course and the measurements.** Feature heights, the sponge and the contact law are
-  estimates (paper-notes sections 6-7): at these speeds the sphere leaves the ground over the
+  estimates (docs/paper.md sections 6-7): at these speeds the sphere leaves the ground over the
   ramps, and the assumed ramp height decides how hard it lands. The paper averaged repeated
   runs and smoothed them (Savitzky-Golay) before computing its indicators; the desk runs once,
   unsmoothed, on the true state. Stage 2 (the disturbance response) depends most on these.

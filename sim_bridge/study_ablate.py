@@ -1,7 +1,7 @@
 """``spherepilot-sim ablate``: F-AIHSMC with one ingredient changed at a time.
 
 The base is the default preset (the tuned gains of ``docs/gains/fai-hsmc.toml``, alpha = 1 and
-the four corrections of paper-notes section 9) or a gains file; each variant changes one
+the four corrections of docs/paper.md section 9) or a gains file; each variant changes one
 :class:`~onboard.control.faihsmc.FaiHsmcVariant` field or gain, except ``paper-alpha1`` (the
 paper's gains at alpha = 1, the default before tuning) and ``paper-printed`` (the paper's law
 and gains exactly as printed). Every variant runs

@@ -1,4 +1,4 @@
-"""The paper's performance indicators (paper-notes section 8) computed from one run's time series.
+"""The paper's performance indicators (docs/paper.md section 8) computed from one run's time series.
 
 Pure functions over numpy arrays: no I/O, no clock, nothing from ``onboard`` or ``sim_bridge``, so
 the desk experiment (true state) and the ground station (telemetry) share one definition.
@@ -225,7 +225,7 @@ def indicators(trace: Trace, experiment: Experiment, *,
                features: Mapping[str, float] = _NOTHING, band: Band = DEFAULT_BAND,
                controller: str = "", source: str = "desk", smooth: bool = False,
                extra: Mapping[str, Any] = _NOTHING) -> dict[str, Any]:
-    """The indicator JSON of interfaces.md for one run.
+    """The indicator JSON of docs/interfaces.md for one run.
 
     Only samples in ``[0, duration_s]`` are analysed. Stage 1 is ``[0, stage1_end_s)``: its
     ``t_r_s`` counts from 0, the entry must lie in stage 1, the hold may run into stage 2.

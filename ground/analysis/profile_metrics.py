@@ -202,7 +202,7 @@ def profile_indicators(run: ProfileRun | str | Path, segments: Sequence[SegmentS
                        profile: Mapping[str, Any] | None = None, controller: str = "",
                        band: Band = DEFAULT_BAND, sysid: int | None = None,
                        extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """The profile report (interfaces.md's indicator conventions, ``source`` = telemetry):
+    """The profile report (docs/interfaces.md's indicator conventions, ``source`` = telemetry):
     ``profile``, ``segments`` (one entry per segment), the whole run's ``ex_max_m``,
     ``ex_rmse_m``, ``ephi_max_rad``, ``ephi_rmse_rad``, ``tau_max_nm``, ``tau_tv_nm_per_s``,
     ``converged``, ``sim_s``, ``wall_s`` and ``telemetry`` (what was found in the log)."""

@@ -2,7 +2,7 @@
 
 The HSMC law of ``onboard/control/hsmc.py`` (same surfaces, equivalent control and guarded
 denominator, reused by subclassing) with the switching gain estimated online
-(paper-notes section 5; Yu Tao, Sun Hanxu et al. 2018)::
+(docs/paper.md section 5; Yu Tao, Sun Hanxu et al. 2018)::
 
     u         = [a (xdd_d - c1 e2 - f1) + (phidd_d - c2 e4 - f2) - k S - eta_hat sat(S/Phi)]
                 / (a g1 + g2)

@@ -2,18 +2,18 @@
 
 Errors follow the paper: ``e_x = x_d - x``, ``e_phi = phi_d - phi``. The first-layer surfaces
 ``S_i`` (eq. 21) and their derivatives come from :mod:`onboard.control.faihsmc_surfaces`; the
-second layer is ``S = c1 S1' + c2 S2'`` (eq. 30, FIRST derivatives, paper-notes section 9) and the
+second layer is ``S = c1 S1' + c2 S2'`` (eq. 30, FIRST derivatives, docs/paper.md section 9) and the
 torque makes the exponential reaching law (32) with the adaptive terms of (29) hold::
 
     c1 S1'' + c2 S2'' = -eps1 S - eps2 tanh(S) - sum_i 2 c_i k_i (mu_i sat(S_i') + eta_i S_i)
 
-which is (41)-(42) with ``g1`` cancelled (paper-notes section 3). ``S_i''`` holds the current
+which is (41)-(42) with ``g1`` cancelled (docs/paper.md section 3). ``S_i''`` holds the current
 torque linearly (through ``e'' = qdd_d - f - g u``) and through the filters' current-sample
 coefficient, so the law is SOLVED for the current torque each step (safeguarded Newton on a
 scalar; only ``tanh``/``sat`` are nonlinear), then saturated, and the operator histories are
 advanced with the torque actually applied.
 
-Each correction of paper-notes section 9 is a named :class:`FaiHsmcVariant` field whose other
+Each correction of docs/paper.md section 9 is a named :class:`FaiHsmcVariant` field whose other
 value is the law as printed, so ablations can show what each one does.
 """
 
@@ -144,7 +144,7 @@ PRESETS: dict[str, FaiHsmcConfig] = {
         k1=0.969454, k2=2.98991, c1=33.5047, c2=9.89664, eps1=27.2588, eps2=5.04872,
         rho1=3.7612, rho2=62.486, kappa1=12.7171, kappa2=96.4305, alpha=1.0,
         sat_boundary=0.0330667, adapt_deadzone=1.0, leak_per_s=0.01), FaiHsmcVariant()),
-    # The paper's gains with alpha = 1 and the four corrections (paper-notes section 9): the
+    # The paper's gains with alpha = 1 and the four corrections (docs/paper.md section 9): the
     # default before tuning.
     "paper-alpha1": FaiHsmcConfig(FaiHsmcGains(alpha=1.0), FaiHsmcVariant()),
     # The paper's exact parameters (alpha = 0.65, CFE order 3) with the corrected law.

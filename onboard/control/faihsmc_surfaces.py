@@ -6,7 +6,7 @@ For one subsystem with error ``e`` (``e_x = x_d - x`` or ``e_phi = phi_d - phi``
     S'   = D^a e'   + 2 k e'   + k^2 D^-a e'         (first derivative, used in S of eq. 30)
     S''  = D^a e''  + 2 k e''  + k^2 D^-a e''        (eq. 22, the paper's "Sdot": holds u)
 
-``D^(a+2) e`` is never discretised directly: the fractional part acts on ``e''`` (paper-notes
+``D^(a+2) e`` is never discretised directly: the fractional part acts on ``e''`` (docs/paper.md
 section 4). ``e''`` depends on the current torque through the model, ``e''(u) = edd0 + edd_u u``,
 so the surfaces that contain it are returned as affine functions ``(value_at_0, slope_per_nm)``
 and the operator histories are committed only once the applied torque is known. ``edd`` is the
@@ -64,7 +64,7 @@ class FractionalSurfaceChain:
     def start(self, e: float, ed: float, edd: float) -> None:
         # Caputo start on e only. Subtracting e'(0) or e''(0) from the derivative chains would
         # subtract a ramp or parabola from e, which the operators' finite DC gain turns into a
-        # permanent bias (paper-notes section 4): those chains start from zero history.
+        # permanent bias (docs/paper.md section 4): those chains start from zero history.
         for op in (*self._d, *self._i):
             op.reset(0.0)
         self._d[0].reset(e)

@@ -1,7 +1,7 @@
 """Classical hierarchical sliding-mode control (HSMC), the baseline of paper Tables 2-5.
 
 A RECONSTRUCTION: the paper cites HSMC/AHSMC ([20]-[22]) without giving the laws. This follows
-paper-notes section 5, closest public source Yu Tao, Sun Hanxu et al., "Positioning control of a
+docs/paper.md section 5, closest public source Yu Tao, Sun Hanxu et al., "Positioning control of a
 spherical robot based on adaptive hierarchical sliding mode control" (2018)::
 
     e1 = x - x_d    e2 = xd - xd_d    e3 = phi - phi_d    e4 = phid - phid_d
@@ -9,7 +9,7 @@ spherical robot based on adaptive hierarchical sliding mode control" (2018)::
     u  = [a (xdd_d - c1 e2 - f1) + (phidd_d - c2 e4 - f2) - k S - eta sgn(S)] / (a g1 + g2)
 
 so that ``S' = -k S - eta sgn(S)`` on the model. ``f``, ``g`` come from
-``NominalModel.dynamics`` (friction and drag folded into ``f``, paper-notes section 9);
+``NominalModel.dynamics`` (friction and drag folded into ``f``, docs/paper.md section 9);
 ``phi_d`` is the balance angle of the reference speed (corrected eq. 13, drag included),
 ``phid_d = phidd_d = 0`` (a constant-speed reference; for an accelerating reference
 ``phi_d`` should be the steady lean, otherwise S = 0 parks ``e1 = -c2 e3 / (a c1)``).
@@ -17,7 +17,7 @@ so that ``S' = -k S - eta sgn(S)`` on the model. ``f``, ``g`` come from
 ``sgn`` defaults to the boundary layer ``sat(S / Phi)`` (``layer_rad_s > 0``), as practitioners
 run it to avoid chattering; ``layer_rad_s = 0`` gives the pure ``sgn``.
 
-Denominator guard. ``g1 < 0`` near ``phi = 0`` (non-minimum phase, paper-notes section 3), so
+Denominator guard. ``g1 < 0`` near ``phi = 0`` (non-minimum phase, docs/paper.md section 3), so
 ``a g1 + g2`` shrinks as ``a`` grows: 9.04 - 0.246 a at rest (BYQ-GS), zero at a ~ 37. Its
 numerator is linear in ``cos(phi)`` and ``det M > 0``, so it is positive at every swing angle iff
 it is positive at rest; its minimum over the swing is at rest for a >~ 8 and near 40-60 deg below
@@ -29,7 +29,7 @@ Default gains (by analysis, ``onboard/control/stability.py``). With the exact mo
 linearised loop splits into the reaching pole ``-(k + eta/Phi)`` and the three poles of the
 sliding dynamics on ``S = 0``, which depend on ``(c1, c2, a)`` only. The notes' prototype
 ("proto": 1, 20, 5, 2) has poles -0.82 +- 1.0j, -21.4, -4 (zeta 0.63) and converges in
-5.8 / 5.9 / 6.2 s at 3 / 3.5 / 4 m/s on the rigid plant (confirming paper-notes section 9).
+5.8 / 5.9 / 6.2 s at 3 / 3.5 / 4 m/s on the rigid plant (confirming docs/paper.md section 9).
 A scan of (c1, c2, a) for stable loops with damping > 0.55, then closed-loop runs from rest at
 3 and 4 m/s ranked by convergence time with the pendulum below ~60 deg (the 70 deg limit with
 margin), gave the default (c1, c2, a, k, eta, Phi) = (0.8, 15, 4.5, 2, 1, 0.5): poles

@@ -1,6 +1,6 @@
 """The practitioner's PID cascade (ArduPilot Rover speed controller + balance-bot lean control).
 
-Signs (paper-notes section 1): ``+tau`` swings the pendulum forward; its reaction first rolls
+Signs (docs/paper.md section 1): ``+tau`` swings the pendulum forward; its reaction first rolls
 the shell BACK (non-minimum phase, section 3), and the robot accelerates forward once the
 pendulum leads. So the cascade commands a lean, never an acceleration directly::
 
@@ -11,7 +11,7 @@ pendulum leads. So the cascade commands a lean, never an acceleration directly::
               + Kp_phi (phi_ref - phi) - Kd_phi phid                   pendulum PD + feed-forward
 
 ``lean(v, a)`` is the exact steady lean for acceleration ``a`` at speed ``v``
-(``phid = phidd = 0`` in paper-notes section 2; row 1 minus row 2)::
+(``phid = phidd = 0`` in docs/paper.md section 2; row 1 minus row 2)::
 
     kg m3 g L sin(phi) + m3 L a cos(phi) = (M R + I1/R) a + delta M g sgn(v) + R F_drag(v)
 

@@ -6,7 +6,7 @@ relative to it the closed loop is time-invariant, so we take ``t = 0`` and use t
     z = (e1, e2, e3, e4, internal...) = (x - x_d, xd - v, phi - phi_b(v), phid, ...)
 
 with ``phi_b`` the plant's balance angle (corrected eq. 13). The plant is the corrected flat-ground
-model of paper-notes section 2 (``qdd = f + g tau``, ``onboard/model.py``), the controller its
+model of docs/paper.md section 2 (``qdd = f + g tau``, ``onboard/model.py``), the controller its
 continuous-time law with every ``sgn``/``sat`` in its linear region and no torque saturation.
 The equilibrium is found numerically (so a controller whose feed-forward is not exact still gets
 linearised at its true operating point), the Jacobian by central finite differences, and the

@@ -2,7 +2,7 @@
 
 Positions and velocities are the drive's own encoder estimates, motor side, in turns and
 turns/s (``*_rad`` properties convert with 2 pi). On the robot the long-axis drive's encoder
-measures the RELATIVE angle ``theta + phi`` between shell axle and pendulum (paper-notes
+measures the RELATIVE angle ``theta + phi`` between shell axle and pendulum (docs/paper.md
 section 1); the mounting sign, offset and gear ratio are the estimator's business, not this
 driver's. Times are the injected ``time_fn`` clock (``time.monotonic`` by default) at receipt.
 """
@@ -22,7 +22,7 @@ DEFAULT_CONTROL_PERIOD_S = 1.0 / 500.0
 DEFAULT_HEARTBEAT_TIMEOUT_S = 0.3  # ODrive sends a heartbeat every 100 ms by default
 DEFAULT_ENCODER_TIMEOUT_S = 3 * DEFAULT_CONTROL_PERIOD_S
 DEFAULT_ENCODER_LATE_S = 0.01  # an encoder frame this long after its predecessor is late
-DEFAULT_TORQUE_LIMIT_NM = 8.0  # motor torque limit (paper-notes, plant parameters)
+DEFAULT_TORQUE_LIMIT_NM = 8.0  # motor torque limit (docs/paper.md, plant parameters)
 DEFAULT_SEND_TIMEOUT_S = 0.01
 _KNOWN_AXIS_ERRORS = sum(AxisError)
 

@@ -5,7 +5,7 @@ Each sample carries two clocks: the host receive time (the injected ``time_fn`` 
 that completed the frame returned; frames read together share it) and the device's own
 SampleTimeFine (10 kHz ticks, wrapping every 4.97 days), unwrapped here into a monotonic
 ``device_time_s``. PacketCounter jumps (u16, wrapping) are counted as gaps and lost samples.
-The main frame swings with the pendulum, so Xsens pitch measures ``phi`` (paper-notes section 1)
+The main frame swings with the pendulum, so Xsens pitch measures ``phi`` (docs/paper.md section 1)
 up to the mounting sign; that mapping belongs to the estimator.
 """
 

@@ -1,6 +1,6 @@
 """What the estimator hands out: the estimate, its health, per-sensor statistics, fusion results.
 
-State vector (SI; signs as in paper-notes section 1): ``s = [x, xd, phi, phid, d, b, c]`` with
+State vector (SI; signs as in docs/paper.md section 1): ``s = [x, xd, phi, phid, d, b, c]`` with
 ``x`` the forward position of the shell centre (m, local frame), ``phi`` the ABSOLUTE pendulum
 angle (rad), ``d`` a disturbance acceleration on the x-row (m/s^2), ``b`` the drive encoder
 offset (rad), calibrated at start-up and tracked as a slow random walk (odometry slip), and

@@ -1,4 +1,4 @@
-"""Streaming fractional-order operators ``D^order`` (paper eq. 14-18, paper-notes section 4).
+"""Streaming fractional-order operators ``D^order`` (paper eq. 14-18, docs/paper.md section 4).
 
 Three realisations behind one small interface, :class:`FractionalOperator`:
 

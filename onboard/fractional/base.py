@@ -1,7 +1,7 @@
 """The streaming operator interface and the second-order-section engine behind CFE and Oustaloup.
 
 numpy/scipy are used at construction only; ``preview``/``step`` are plain float code over
-precomputed coefficient tuples (paper-notes section 9: numpy per call is several times slower).
+precomputed coefficient tuples (docs/paper.md section 9: numpy per call is several times slower).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ class FractionalOperator(Protocol):
 
     Contract: ``preview(v) == gain_now * v + preview(0)`` to float precision, and ``step(v)``
     returns exactly ``preview(v)`` and then advances, so a controller can solve its law for the
-    current torque (paper-notes section 9).
+    current torque (docs/paper.md section 9).
     """
 
     order: float
@@ -31,7 +31,7 @@ class FractionalOperator(Protocol):
     def reset(self, initial_value: float = 0.0) -> None:
         """Forget history. Caputo-style start: for ``order > 0`` act on ``x - initial_value``
         (a constant input then gives zero output); integrals start from zero history and do not
-        subtract it. Never pass a ramp (paper-notes section 4)."""
+        subtract it. Never pass a ramp (docs/paper.md section 4)."""
 
     @property
     def gain_now(self) -> float:

@@ -2,7 +2,7 @@
 
 Any CFE order is the diagonal Pade approximant of ``((1 - x)/(1 + x/7))^alpha`` at ``x = 0``,
 ``x = z^-1``, computed in closed form (hypergeometric polynomials), so it stays exact as alpha
-approaches +-1; order 3 is the paper's and equals the closed form in paper-notes section 4 (the
+approaches +-1; order 3 is the paper's and equals the closed form in docs/paper.md section 4 (the
 printed eq. 18 is garbled). Accurate to 1 dB / 5 deg only in a narrow band of ``w T`` (order 3,
 T = 2 ms: 37-377 rad/s for |alpha| = 0.3, 47-227 for 0.5, 46-185 for 0.65, 25-137 for 0.9);
 below it the filter is nearly a constant gain, so ``D^-alpha`` gives no true integral action.

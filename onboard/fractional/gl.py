@@ -1,4 +1,4 @@
-"""Grunwald-Letnikov ``D^alpha`` with short memory (paper eq. 14; paper-notes section 4).
+"""Grunwald-Letnikov ``D^alpha`` with short memory (paper eq. 14; docs/paper.md section 4).
 
 ``D^a x(t_k) ~ T^-a sum_(j=0..L) w_j x(t_(k-j))`` with ``w_j = (-1)^j binom(a, j)``, ``L`` samples
 of memory (one multiply-add each). The fraction is kept in (0, 1): a negative fractional order is

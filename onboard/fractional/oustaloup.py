@@ -1,4 +1,4 @@
-"""Oustaloup's recursive approximation of ``s^alpha`` (the FOMCON default; paper-notes section 4).
+"""Oustaloup's recursive approximation of ``s^alpha`` (the FOMCON default; docs/paper.md section 4).
 
 Designed in continuous time with ``2 n + 1`` real zero/pole pairs spread over the design band, then
 discretised by Tustin without prewarping: Tustin keeps the phase and only warps frequency, so the

@@ -1,4 +1,4 @@
-"""The onboard MAVLink 2 endpoint (see ``shared/docs/interfaces.md``, "MAVLink surface").
+"""The onboard MAVLink 2 endpoint (see ``docs/interfaces.md``, "MAVLink surface").
 
 :class:`MavlinkEndpoint` serves HEARTBEAT and telemetry streams, the parameter, command and
 mission protocols and optional signing to MAVProxy, QGroundControl and ``spherepilot-gcs``;

@@ -25,7 +25,7 @@ Behaviour emulated:
   from a shared :class:`~sim_bridge.emulators.battery.Battery`.
 
 Encoder: ``pos_turns = mount_sign * gear_ratio * angle / 2 pi + mount_offset_turns`` where
-``angle`` is the RELATIVE angle ``theta + phi`` of shell and pendulum (paper-notes s. 1);
+``angle`` is the RELATIVE angle ``theta + phi`` of shell and pendulum (docs/paper.md s. 1);
 positive motor torque turns the encoder positive, so the plant receives
 ``mount_sign * gear_ratio * motor_torque`` (see :attr:`output_torque_nm`).
 Malformed, unknown and foreign frames are counted in :class:`DriveStats` and ignored; nothing

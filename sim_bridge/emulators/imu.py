@@ -4,7 +4,7 @@ Packet items: PacketCounter, SampleTimeFine (10 kHz ticks of simulated time), Qu
 EulerAngles (either may be switched off), Acceleration, RateOfTurn, StatusWord, encoded with
 :mod:`onboard.protocols.xbus` (float32, ENU).
 
-Frames and signs. The IMU sits on the main frame, which swings with the pendulum (paper-notes
+Frames and signs. The IMU sits on the main frame, which swings with the pendulum (docs/paper.md
 s. 1: IMU pitch measures ``phi``). Default mounting ``x_forward``: sensor x along the robot's
 forward axis, y to its left, z up when ``phi = 0``. Xsens Euler angles are ZYX in ENU, and a
 positive pitch about y (left) turns the nose DOWN, while a positive ``phi`` (pendulum swung

@@ -17,7 +17,7 @@ from sim_bridge.plant import PlantState
 
 @dataclass(frozen=True, slots=True)
 class Motion:
-    """Planar motion of the robot at ``time_s`` (SI, signs of paper-notes s. 1; ``z`` is the
+    """Planar motion of the robot at ``time_s`` (SI, signs of docs/paper.md s. 1; ``z`` is the
     shell-centre height, ``phi`` the absolute frame/pendulum angle)."""
 
     time_s: float

@@ -1,4 +1,4 @@
-"""Test courses: piecewise-linear terrain profiles in the vertical x-z plane (paper-notes s. 7).
+"""Test courses: piecewise-linear terrain profiles in the vertical x-z plane (docs/paper.md s. 7).
 
 A course is a set of surfaces (open polylines with the material side below/right of the walking
 direction, i.e. points ordered by increasing x along the top) plus named features so that the
@@ -52,7 +52,7 @@ class Course:
 
     @classmethod
     def named(cls, name: str, height_scale: float = 1.0) -> Course:
-        """The course called ``name``: "paper" (D1-D3, paper-notes section 7) or "flat"."""
+        """The course called ``name``: "paper" (D1-D3, docs/paper.md section 7) or "flat"."""
         if name == "paper":
             return cls.paper(height_scale=height_scale)
         if name == "flat":

@@ -19,7 +19,8 @@ Integrated in centre-of-mass coordinates ``X = x + e sin(phi)``, ``Z = z - e cos
 ``(Fx, Fz) = sum F_N n + sum F_t t - k_D |v| v`` act at the shell centre (contact normal ``n``,
 tangent ``t = (n_z, -n_x)``, slip ``s = t.(xd, zd) - R thd``). Eliminating ``z`` and
 ``F_t`` with ``x = R theta`` on flat ground gives exactly the corrected equations of
-paper-notes s. 2 (``(M R + I1/R) xdd + m3 R L cos(phi) phidd - ... = tau + tau_c + tau_r - R F_D``).
+docs/paper.md s. 2
+(``(M R + I1/R) xdd + m3 R L cos(phi) phidd - ... = tau + tau_c + tau_r - R F_D``).
 
 Integrator: symplectic Euler per substep ``h`` (kick with forces at the substep start, drift
 with the new velocities). With a constant mass matrix and position forces it is symplectic, so

@@ -1,7 +1,7 @@
-"""Physical parameters of the simulated robot (SI units), BYQ-GS defaults (paper-notes s. 6).
+"""Physical parameters of the simulated robot (SI units), BYQ-GS defaults (docs/paper.md s. 6).
 
 The plant is the simulator's stand-in for the real robot. It is deliberately independent of the
-onboard nominal model: same conventions (paper-notes s. 1), own derivation, own numbers.
+onboard nominal model: same conventions (docs/paper.md s. 1), own derivation, own numbers.
 """
 
 from __future__ import annotations

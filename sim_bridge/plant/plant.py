@@ -2,7 +2,7 @@
 
 The command is held over the step (zero-order hold), limited to ``+-torque_limit_nm`` and passed
 through the first-order current-loop lag ``T_m dtau/dt = sat(cmd) - tau`` before it acts
-(``+tau`` on the pendulum, ``-tau`` on the shell, paper-notes s. 1).
+(``+tau`` on the pendulum, ``-tau`` on the shell, docs/paper.md s. 1).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from .params import PlantParams
 
 @dataclass(frozen=True, slots=True)
 class PlantState:
-    """Plant state after a step (SI; signs as in paper-notes s. 1; ``z`` is the centre height)."""
+    """Plant state after a step (SI; signs as in docs/paper.md s. 1; ``z`` is the centre height)."""
 
     time_s: float
     x_m: float

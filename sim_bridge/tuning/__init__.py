@@ -1,5 +1,5 @@
 """``spherepilot-sim tune``: the same derivative-free search, budget and cost for every
-controller (paper-notes section 5: "a fair comparison tunes every controller with the same
+controller (docs/paper.md section 5: "a fair comparison tunes every controller with the same
 optimiser and the same budget on the same cost").
 
 - :mod:`~sim_bridge.tuning.space`: the bounded, mostly log-scaled search space per controller.

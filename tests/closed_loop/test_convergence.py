@@ -28,7 +28,7 @@ def test_given_flat_course_when_experiment_1_then_every_controller_converges_in_
 def test_given_paper_course_when_paper_gains_at_alpha_1_then_stage_1_converges_in_8_to_9_s(
     experiment: int,
 ) -> None:
-    """The independent prototype of paper-notes section 9 found t_r 8.3 / 8.4 / 8.6 s."""
+    """The independent prototype of docs/paper.md section 9 found t_r 8.3 / 8.4 / 8.6 s."""
     run = run_experiment(make_controller("fai-hsmc", preset="paper-alpha1"),
                          DeskSetup(experiment=experiment))
     report = run.report
@@ -41,7 +41,7 @@ def test_given_paper_course_when_paper_gains_at_alpha_1_then_stage_1_converges_i
 
 @pytest.mark.parametrize("preset", ["paper", "paper-printed"])
 def test_given_the_papers_parameters_when_run_then_the_outcome_is_reported(preset: str) -> None:
-    """The paper's alpha = 0.65 does not converge in our simulation (paper-notes section 9);
+    """The paper's alpha = 0.65 does not converge in our simulation (docs/paper.md section 9);
     the printed law chatters at the torque limit. Either way the program reports it."""
     run = run_experiment(make_controller("fai-hsmc", preset=preset), DeskSetup(experiment=1))
     report = run.report

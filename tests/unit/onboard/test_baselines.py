@@ -1,6 +1,6 @@
 """Baseline controllers (HSMC, AHSMC, PID cascade) on a rigid 2-DOF plant.
 
-The plant here is the corrected flat-ground model of paper-notes section 2 integrated with RK4
+The plant here is the corrected flat-ground model of docs/paper.md section 2 integrated with RK4
 (``qdd = f + g tau`` from ``NominalModel.dynamics``), 500 Hz zero-order-hold control, 2 substeps.
 Closed-loop tests against ``sim_bridge/plant`` are added separately.
 """
@@ -301,7 +301,7 @@ def test_pid_lean_feedforward_is_the_steady_lean() -> None:
     m = ctrl.model
     # at zero acceleration it is the balance angle
     assert ctrl.lean_rad(4.0, 0.0) == pytest.approx(m.balance_angle_rad(4.0), abs=1e-12)
-    # at 3 m/s^2 it is ~32 deg (paper-notes section 6; 34 with rolling resistance and drag)
+    # at 3 m/s^2 it is ~32 deg (docs/paper.md section 6; 34 with rolling resistance and drag)
     assert math.degrees(ctrl.lean_rad(0.0, 3.0)) == pytest.approx(32.2, abs=0.1)
     phi = ctrl.lean_rad(2.0, 3.0)
     assert 32.0 < math.degrees(phi) < 35.0

@@ -1,4 +1,4 @@
-"""Streaming fractional operators (paper eq. 17-18, paper-notes section 4)."""
+"""Streaming fractional operators (paper eq. 17-18, docs/paper.md section 4)."""
 
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def closed_form_cfe3(a: float, T: float) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("alpha", [-1 + 1e-9, -0.65, -0.3, 1e-300, 0.2, 0.65, 0.99, 1 - 1e-9])
 @pytest.mark.parametrize("period_s", [0.001, 0.002, 0.01])
 def test_order3_coefficients_equal_closed_form(alpha: float, period_s: float) -> None:
-    # given the closed form of paper-notes section 4; when computed for order 3; then they agree
+    # given the closed form of docs/paper.md section 4; when computed for order 3; then they agree
     b, a = cfe_coefficients(alpha, 3, period_s)
     b_ref, a_ref = closed_form_cfe3(alpha, period_s)
     np.testing.assert_allclose(b, b_ref, rtol=0, atol=1e-11 * np.abs(b_ref).max())
@@ -146,7 +146,7 @@ def test_frequency_response_describes_what_step_runs(method: str, w_rad_s: float
 
 
 def test_cfe3_is_nearly_a_constant_gain_below_its_band() -> None:
-    # paper-notes section 4: DC gain 4.31 for alpha = 0.65, so D^-alpha has no integral action
+    # docs/paper.md section 4: DC gain 4.31 for alpha = 0.65, so D^-alpha has no integral action
     dc_gain = CfeOperator(0.65, T).frequency_response(np.array([1e-6, 1.0]))
     np.testing.assert_allclose(np.abs(dc_gain), 4.31, rtol=0.01)
 

@@ -56,7 +56,7 @@ def test_hsmc_splits_into_reaching_pole_and_sliding_dynamics() -> None:
 
 
 def test_prototype_gains_of_the_notes_have_the_slow_pair_behind_their_6_s() -> None:
-    # paper-notes section 9: (c1, c2, a, k) = (1, 20, 5, 2) converged in 5.8-6.2 s
+    # docs/paper.md section 9: (c1, c2, a, k) = (1, 20, 5, 2) converged in 5.8-6.2 s
     lin = linearise(hsmc.Hsmc(hsmc.PRESETS["proto"]), 4.0)
     slow = lin.eigenvalues[np.argmax(lin.eigenvalues.real)]
     assert slow.real == pytest.approx(-0.82, abs=0.02)

@@ -1,4 +1,4 @@
-"""At steady speed the pendulum leans by the balance angle (paper-notes s. 2 and s. 9)."""
+"""At steady speed the pendulum leans by the balance angle (docs/paper.md s. 2 and s. 9)."""
 
 from __future__ import annotations
 

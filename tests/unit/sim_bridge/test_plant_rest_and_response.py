@@ -11,7 +11,7 @@ from sim_bridge.plant import Course, Plant, PlantParams
 
 
 def _rest_xdd_per_nm(p: PlantParams) -> float:
-    """``g1 = (M22 - M12) / det`` of the flat-ground 2-DOF model at rest (paper-notes s. 3)."""
+    """``g1 = (M22 - M12) / det`` of the flat-ground 2-DOF model at rest (docs/paper.md s. 3)."""
     m11 = p.total_mass_kg * p.radius_m + p.i1_kg_m2 / p.radius_m
     m12 = p.m3_kg * p.radius_m * p.arm_m
     m21 = p.m3_kg * p.arm_m
