@@ -21,6 +21,7 @@ A note is an HTML comment right before a ```sh block (invisible when the README 
     skip-line PREFIX: REASON do not run the block's lines that start with PREFIX
     replace OLD => NEW       run with OLD replaced by NEW (the small sizes the README names)
     expect-exit N            the block is expected to exit with N (default 0)
+    expect-output "TEXT"     its output must contain TEXT
     stdin "TEXT"             feed TEXT (\\n = newline) on standard input
     -->
 
@@ -60,6 +61,7 @@ class Block:
     skip_lines: list[tuple[str, str]] = field(default_factory=list)
     replace: list[tuple[str, str]] = field(default_factory=list)
     expect_exit: int = 0
+    expect_output: str | None = None
     stdin: str | None = None
 
     @property
@@ -105,6 +107,8 @@ def _apply_note(block: Block, note: list[str]) -> None:
             block.replace.append((old, new))
         elif key == "expect-exit":
             block.expect_exit = int(rest)
+        elif key == "expect-output":
+            block.expect_output = shlex.split(rest)[0]
         elif key == "stdin":
             block.stdin = shlex.split(rest)[0].replace("\\n", "\n")
         else:
@@ -324,3 +328,5 @@ def test_readme_block(block: Block, session: Session) -> None:
         f"exit {done.returncode} (expected {block.expect_exit}) running\n{code}\n"
         f"{output[-4000:]}")
     assert TRACEBACK not in output, f"a traceback running\n{code}\n{output[-4000:]}"
+    if block.expect_output is not None:
+        assert block.expect_output in output, f"no {block.expect_output!r} in\n{output[-4000:]}"
