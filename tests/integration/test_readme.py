@@ -168,7 +168,7 @@ STOP_WAIT_S = 30.0
 VEHICLE_COMMANDS = r"(?:status|arm|disarm|mode|speed|stop|params|run)\b"
 GONE = (ProcessLookupError, PermissionError)
 NOT_COPIED = (".venv", ".git", "__pycache__", "*.egg-info", ".pytest_cache", ".mypy_cache",
-              ".ruff_cache", ".hypothesis", "build", "fullstack-mc", "sim.json", "mav.*")
+              ".ruff_cache", ".hypothesis", "build", "dist", "fullstack-mc", "sim.json", "mav.*")
 
 
 def free_udp_port() -> int:
