@@ -1,7 +1,7 @@
 """Stage-1 ``t_r`` against the convergence definition (band and hold time), beside the paper's
 (issue 15, item 5): the paper does not define convergence, so which definitions, if any, give
 its three ``t_r`` per controller? Computed from the compare runs' traces (no new runs), raw and
-Savitzky-Golay smoothed as the paper smoothed (paper-notes section 8)."""
+Savitzky-Golay smoothed as the paper smoothed (docs/paper.md section 8)."""
 
 from __future__ import annotations
 
