@@ -31,6 +31,7 @@ NAME_MAX_CHARS = 16  # MAVLink param_id is char[16]
 _NAME_RE = re.compile(r"[A-Z][A-Z0-9_]*")
 
 Listener = Callable[[str, float], None]
+Guard = Callable[["Param", float], str]
 
 
 class UnknownParamError(ConfigError, KeyError):
@@ -45,7 +46,9 @@ class Param:
     """One parameter: name (<= 16 chars of ``A-Z0-9_``, starts with a letter, no trailing ``_``),
     default and inclusive range ``[min, max]`` in SI ``units``, one-line ``doc``. ``integer``
     parameters (enums, counts) take whole numbers only; ``reboot_required`` ones take effect at
-    the next start. A bad declaration is a bug: ValueError at import time."""
+    the next start; ``structural`` ones swap the law a controller runs (``CTL_TYPE``, a variant)
+    and a store's guard may refuse them (the vehicle does while armed). A bad declaration is a
+    bug: ValueError at import time."""
 
     name: str
     default: float
@@ -55,6 +58,7 @@ class Param:
     doc: str
     integer: bool = False
     reboot_required: bool = False
+    structural: bool = False
 
     def __post_init__(self) -> None:
         n = self.name
@@ -157,6 +161,7 @@ class ParamStore:
         self._order: tuple[str, ...] = ()
         self._index: dict[str, int] = {}
         self._listeners: list[tuple[str, bool, Listener]] = []
+        self._guards: list[Guard] = []
         self.register(params)
 
     # --- declaration ------------------------------------------------------------------------
@@ -235,6 +240,10 @@ class ParamStore:
             value = float(value)
             if value == old:
                 return SetResult(True, old)
+            for guard in self._guards:
+                reason = guard(p, value)
+                if reason:
+                    return SetResult(False, old, reason)
             self._values[name] = value
             self._notify(name, value)
             if p.reboot_required:
@@ -246,6 +255,11 @@ class ParamStore:
         with self._lock:
             for name in self._order:
                 self.set(name, self._params[name].default)
+
+    def add_guard(self, guard: Guard) -> None:
+        """``guard(param, value)`` may refuse a valid change: it returns why, or ``""``."""
+        with self._lock:
+            self._guards.append(guard)
 
     def subscribe(self, key: str, callback: Listener) -> Callable[[], None]:
         """Call ``callback(name, value)`` after each change of parameter ``key``, or of every

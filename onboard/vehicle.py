@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 from onboard.config import VehicleConfig
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
+from onboard.drive_axis_watch import DriveAxisWatch
 from onboard.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
 from onboard.drivers.drive_types import DriveFault, DriveSnapshot
@@ -42,7 +43,7 @@ from onboard.mavlink.vehicle_api import (
 from onboard.model import NominalModel
 from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
 from onboard.msgs import Reference
-from onboard.params import ParamStore
+from onboard.params import Param, ParamStore
 from onboard.protocols.odrive_can import AxisState, ControlMode, InputMode
 from onboard.rtk_events import RtkEvents
 from onboard.safety import (
@@ -54,6 +55,7 @@ from onboard.safety import (
     prearm_failures,
     safety_config,
 )
+from onboard import transitions
 from onboard.sensor_inputs import SensorInputs
 
 log = logging.getLogger("spherepilot.vehicle")
@@ -64,7 +66,6 @@ TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
 TELEMETRY_STALE_S = 0.5  # wall time without a tick: telemetry goes stale-safe (a lockstep
 # period whose frames were lost waits 0.25 s and still ticks; a live loop ticks every 2 ms)
-ARM_HEARTBEATS = 3  # heartbeats after an arm within which drive 0 must be in closed loop
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,6 +120,7 @@ class Vehicle:
         self._balance = NominalModel()
         self._controller_stale = False
         params.subscribe("", self._on_param_change)
+        params.add_guard(self._refuse_structural_while_armed)
         self.failsafes = Failsafes(safety_config(params))
         self.ekf_failsafe = EstimatorFailsafe(ekf_failsafe_config(params),
                                               encoder_sign=config.mounting.encoder_sign)
@@ -142,10 +144,7 @@ class Vehicle:
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan,
                     "imu_rate_rad_s": math.nan, "imu_t_s": -math.inf}
         self._disarm_request: str | None = None
-        self._idle_heartbeat = -1  # drive 0 heartbeat count at the last IDLE re-sent
-        self._arm_heartbeat = 0  # drive 0 heartbeat count at the arm (and at the last re-send)
-        self._closed_loop_seen = False  # drive 0 reported CLOSED_LOOP_CONTROL since the arm
-        self._arm_retries = 0
+        self._axis = DriveAxisWatch(devices.drives, LONG_AXIS_NODE)
         self._warned_inconsistent = False
         self.log_row: Callable[[float, float, Reference, dict[str, float]], None] | None = None
 
@@ -169,6 +168,13 @@ class Vehicle:
                     self._statustext(4, f"controller unchanged: {built}")
                 else:
                     self.controller, self._controller_stale = built, False
+
+    def _refuse_structural_while_armed(self, param: Param, _value: float) -> str:
+        """A structural parameter (``CTL_TYPE``, a variant) would swap the law under a moving
+        robot: refused while armed, as ArduPilot refuses some changes while armed."""
+        if self.armed and param.structural:
+            return f"{param.name}: not while armed (changes the law)"
+        return ""
 
     def _rebuild_controller(self) -> None:
         try:
@@ -196,14 +202,14 @@ class Vehicle:
         with self._lock:
             if self._disarm_request is not None and self.armed:
                 self._statustext(2, f"Failsafe: {self._disarm_request}: disarming")
-                self._disarm()
+                self._disarm(transitions.failsafe(self._disarm_request))
             self._disarm_request = None
             raw = self._raw_sensors()
             if self.armed:
                 self._watch_estimator(t_s, estimate, raw)
                 self._run_failsafes(health, estimate.xd_m_s, estimate.phi_rad, raw)
             if self.mode.finished:
-                self._switch(self.hold, t_s)
+                self._switch(self.hold, t_s, transitions.MISSION_COMPLETE)
             self._follow_rtk_events(estimate.health)
             planar = estimate.planar
             if _usable(estimate.health):
@@ -222,10 +228,11 @@ class Vehicle:
                 except Exception as exc:  # a controller bug must stop the motor, not the loop
                     log.exception("controller %s failed", self.controller.name)
                     self._statustext(2, f"controller failed ({type(exc).__name__}): disarming")
-                    self._disarm()
+                    self._disarm(transitions.controller_failed(type(exc).__name__))
                     torque = 0.0
-            if not self.armed:
-                self._keep_drive_idle(snaps)
+            drive = self._long_axis(snaps)
+            if not self.armed and drive is not None:
+                self._axis.keep_idle(drive)
         self._torque_nm = torque if math.isfinite(torque) else 0.0
         self.devices.drives.set_input_torque(LONG_AXIS_NODE, self._torque_nm)
         if self.log_row is not None:
@@ -245,18 +252,10 @@ class Vehicle:
         for severity, text in texts:
             self._statustext(severity, text)
 
-    def _keep_drive_idle(self, snaps: list[DriveSnapshot]) -> None:
-        """Disarmed, drive 0 must be IDLE: a heartbeat still saying CLOSED_LOOP_CONTROL (its
-        Set_Axis_State was lost on the bus, or a killed predecessor left it armed) gets IDLE
-        again, once per heartbeat."""
+    def _long_axis(self, snaps: list[DriveSnapshot]) -> DriveSnapshot | None:
+        """Drive 0's snapshot in ``snaps`` (None when it is not configured)."""
         nodes = self.devices.nodes
-        if LONG_AXIS_NODE not in nodes:
-            return
-        drive = snaps[nodes.index(LONG_AXIS_NODE)]
-        if (drive.axis_state == AxisState.CLOSED_LOOP_CONTROL
-                and drive.heartbeat_frames != self._idle_heartbeat):
-            self._idle_heartbeat = drive.heartbeat_frames
-            self.devices.drives.set_axis_state(LONG_AXIS_NODE, AxisState.IDLE)
+        return snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes and snaps else None
 
     def _read_sensors(self, t_s: float, snaps: list[DriveSnapshot]) -> None:
         nodes = self.devices.nodes
@@ -324,19 +323,19 @@ class Vehicle:
             return
         self._statustext(2, f"EKF failsafe: {reason}: braking")
         log.warning("estimator failsafe at %.3f s: %s", t_s, reason)
-        self._switch(self.hold, t_s)
+        self._switch(self.hold, t_s, transitions.ekf_failsafe(reason))
 
     def _brake_on_raw_sensors(self, t_s: float, raw: RawSensors) -> tuple[float, dict[str, float]]:
         """The estimator failsafe's torque; disarm once stopped, or at once without raw data."""
         fs = self.ekf_failsafe
         if not fs.raw_usable(t_s, raw):
             self._statustext(2, "EKF failsafe: no raw IMU: disarming")
-            self._disarm()
+            self._disarm(transitions.ekf_failsafe("no raw IMU"))
             return 0.0, {}
         torque, diagnostics = fs.step(t_s, self.dt_s, raw)
         if fs.stopped(t_s):
             self._statustext(2, "EKF failsafe: stopped: disarming")
-            self._disarm()
+            self._disarm(transitions.ekf_failsafe("stopped"))
             return 0.0, {}
         return torque, diagnostics
 
@@ -361,17 +360,18 @@ class Vehicle:
             self._statustext(4, late)
         if self._react_to_drive_loss(event, speed):
             return
-        left = self._drive_left_closed_loop()
+        drive = self._long_axis(self.snaps)
+        left = self._axis.why_not_driving(drive) if drive is not None else None
         if left is not None:
             event = FailsafeEvent(Action.DISARM, left)
         if event is None:
             return
         if event.action is Action.DISARM:
             self._statustext(2, f"Failsafe: {event.reason}: disarming")
-            self._disarm()
+            self._disarm(transitions.failsafe(event.reason))
         else:
             self._statustext(3, f"Failsafe: {event.reason}: HOLD")
-            self._switch(self.hold, self._t_s)
+            self._switch(self.hold, self._t_s, transitions.failsafe(event.reason))
 
     def _react_to_drive_loss(self, event: FailsafeEvent | None, speed: float) -> bool:
         """A lost drive: brake in HOLD, then disarm (``onboard.drive_loss``); True if this
@@ -381,49 +381,22 @@ class Vehicle:
         if verdict is Verdict.BRAKE:
             self._statustext(2, f"Failsafe: {lost}: braking in HOLD")
             if self.mode is not self.hold:
-                self._switch(self.hold, self._t_s)
+                self._switch(self.hold, self._t_s, transitions.failsafe(str(lost)))
         elif verdict is Verdict.DISARM:
             braked_s = self._t_s - self._drive_loss.since_s
             after = f", braked {braked_s:.2f} s" if braked_s > 0.0 else ""
             self._statustext(2, f"Failsafe: {self._drive_loss.reason}{after}: disarming")
-            self._disarm()
+            self._disarm(transitions.failsafe(f"{self._drive_loss.reason}{after}"))
         elif verdict is Verdict.REGAINED:
             self._statustext(4, "Drives back: staying in HOLD")
         return lost is not None
 
-    def _drive_left_closed_loop(self) -> str | None:
-        """Why drive 0 does not drive although armed (its heartbeat says so), or None. In the
-        first ``ARM_HEARTBEATS`` heartbeats after the arm a lost Set_Axis_State is sent again
-        once per heartbeat; a drive that was in closed loop and left it (rebooted, idled
-        itself) cannot brake: nothing better than a disarm exists."""
-        nodes = self.devices.nodes
-        if LONG_AXIS_NODE not in nodes or not self.snaps:
-            return None
-        drive = self.snaps[nodes.index(LONG_AXIS_NODE)]
-        state = drive.axis_state
-        if state is None or state == AxisState.CLOSED_LOOP_CONTROL:
-            self._closed_loop_seen = self._closed_loop_seen or state is not None
-            return None
-        heard = drive.heartbeat_frames - self._arm_heartbeat
-        if heard <= 0:
-            return None  # no heartbeat since the arm (or the last re-send) yet
-        try:
-            name = AxisState(state).name
-        except ValueError:
-            name = str(state)
-        if self._closed_loop_seen:
-            log.warning("drive 0 left closed loop while armed: %s", name)
-            return "drive 0 out of closed loop"  # STATUSTEXT: 50 characters at most
-        if self._arm_retries >= ARM_HEARTBEATS:
-            log.warning("drive 0 did not enter closed loop after the arm: %s", name)
-            return "drive 0 not in closed loop"
-        self._arm_retries += 1
-        self._arm_heartbeat = drive.heartbeat_frames
-        self.devices.drives.set_axis_state(LONG_AXIS_NODE, AxisState.CLOSED_LOOP_CONTROL)
-        return None
-
     # --- state changes (call with the lock held) --------------------------------------------
-    def _switch(self, mode: Mode, t_s: float) -> None:
+    def _switch(self, mode: Mode, t_s: float, cause: transitions.Cause) -> None:
+        """Enter ``mode``; a change of mode says why (``onboard.transitions``)."""
+        if mode is not self.mode:
+            text = transitions.mode_change_text(self.mode.name, mode.name, cause)
+            self._statustext(cause.severity, text)
         self.mode.exit()
         self.mode = mode
         estimate = self.estimator.estimate()
@@ -431,7 +404,10 @@ class Vehicle:
         if self._mode_started:
             mode.enter(t_s, estimate.planar)
 
-    def _disarm(self) -> None:
+    def _disarm(self, cause: transitions.Cause) -> None:
+        """Disarm (IDLE); an armed vehicle says why (``onboard.transitions``)."""
+        if self.armed:
+            self._statustext(cause.severity, transitions.disarm_text(cause))
         self.armed = False
         self.ekf_failsafe.reset()
         self._drive_loss.reset()
@@ -448,9 +424,8 @@ class Vehicle:
     def arm(self, arm: bool, *, force: bool = False) -> CommandOutcome:
         with self._lock:
             if not arm:
-                was_armed = self.armed
-                self._disarm()
-                return CommandOutcome(ACCEPTED, "Disarmed" if was_armed else None)
+                self._disarm(transitions.COMMANDED)  # "Disarmed: commanded" if it was armed
+                return CommandOutcome(ACCEPTED)
             if self.armed:
                 return CommandOutcome(ACCEPTED)
             failures = prearm_failures(self._health(), self.failsafes.config)
@@ -462,12 +437,12 @@ class Vehicle:
                 LONG_AXIS_NODE, ControlMode.TORQUE_CONTROL, InputMode.PASSTHROUGH
             )
             drives.set_axis_state(LONG_AXIS_NODE, AxisState.CLOSED_LOOP_CONTROL)
-            if LONG_AXIS_NODE in self.devices.nodes:
-                self._arm_heartbeat = drives.snapshot(LONG_AXIS_NODE).heartbeat_frames
-            self._closed_loop_seen, self._arm_retries = False, 0
+            heartbeats = (drives.snapshot(LONG_AXIS_NODE).heartbeat_frames
+                          if LONG_AXIS_NODE in self.devices.nodes else 0)
+            self._axis.armed(heartbeats)
             self.controller.reset()
             self.armed = True
-            self._switch(self.mode, self._t_s)
+            self._switch(self.mode, self._t_s, transitions.COMMANDED)
             return CommandOutcome(ACCEPTED, "Armed" + (" (forced)" if failures else ""))
 
     def set_mode(self, custom_mode: int) -> CommandOutcome:
@@ -478,7 +453,7 @@ class Vehicle:
             if mode is self.auto and not self.auto.mission.segments:
                 return CommandOutcome(DENIED, "AUTO: no mission loaded")
             if mode is not self.mode or mode is self.auto:
-                self._switch(mode, self._t_s)
+                self._switch(mode, self._t_s, transitions.COMMANDED)
             return CommandOutcome(ACCEPTED)
 
     def change_speed(self, speed_m_s: float) -> CommandOutcome:
@@ -505,7 +480,7 @@ class Vehicle:
                 return CommandOutcome(DENIED, "no mission loaded")
             if not self.armed:
                 return CommandOutcome(DENIED, "arm before starting the mission")
-            self._switch(self.auto, self._t_s)
+            self._switch(self.auto, self._t_s, transitions.COMMANDED)
             return CommandOutcome(ACCEPTED)
 
     def upload_mission(self, mission: Mission) -> CommandOutcome:
@@ -607,7 +582,7 @@ class Vehicle:
     def shutdown(self) -> None:
         """Disarm and leave the drives IDLE (the service calls it on the way out)."""
         with self._lock, contextlib.suppress(CommandError):
-            self._disarm()
+            self._disarm(transitions.SERVICE_STOPPING)
 
 
 def _usable(health: EstimatorHealth) -> bool:

@@ -163,7 +163,7 @@ def controller_params() -> list[Param]:
     _check_coverage()
     out = [
         Param(CTL_TYPE, 0, 0, len(CTL_TYPES) - 1, "", "controller: " + _enum_doc(CTL_TYPES),
-              integer=True),
+              integer=True, structural=True),
     ]
     for controller in CTL_TYPES:
         defaults = preset_params(controller, "default")
@@ -280,10 +280,11 @@ def _declare(controller: str, defaults: Mapping[str, float]) -> list[Param]:
             valid = [i for i, c in enumerate(e.choices) if c is not None]
             out.append(Param(prefix + e.suffix, defaults[prefix + e.suffix], min(valid),
                              max(valid), "", f"{e.doc}: {_enum_doc(e.choices, e.labels)}",
-                             integer=True))
+                             integer=True, structural=True))
         for o in _FAI_OPTIONS:
             out.append(Param(prefix + o.suffix, defaults[prefix + o.suffix], o.min, o.max,
-                             o.units, f"{o.doc} (FAI_FRAC = {o.method})", integer=o.integer))
+                             o.units, f"{o.doc} (FAI_FRAC = {o.method})", integer=o.integer,
+                             structural=True))
     return out
 
 
