@@ -3,10 +3,10 @@
 The key file is the raw 32-byte secret, the one format every SpherePilot program reads
 (``spherepilot-onboard run --signing-key FILE``, ``spherepilot-gcs --signing-key FILE``). It is
 created with mode 0600 in one step (``O_CREAT | O_EXCL``, so an existing file, or a symlink
-planted there, is never written through); ``--force`` replaces an existing file atomically (a
-new 0600 file renamed over it). ``--from-passphrase`` reads a passphrase from stdin and stores
-its SHA-256, the key MAVProxy's ``signing setup PASSPHRASE`` derives, so a vehicle can be shared
-with MAVProxy.
+planted there, is never written through), in a directory created with mode 0700 when
+missing; ``--force`` replaces an existing file atomically (a new 0600 file renamed over it).
+``--from-passphrase`` reads a passphrase from stdin and stores its SHA-256, the key MAVProxy's
+``signing setup PASSPHRASE`` derives, so a vehicle can be shared with MAVProxy.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from ground.errors import GcsError, InputError
 from ground.mavtypes import KEY_BYTES
 
 KEY_MODE = 0o600
+KEY_DIR_MODE = 0o700  # a directory keygen creates for the key
 
 
 def passphrase_key(passphrase: str) -> bytes:
@@ -48,16 +49,30 @@ def _write_all(fd: int, data: bytes) -> None:
     os.fsync(fd)
 
 
+def _make_key_directory(directory: Path) -> None:
+    """Create ``directory`` (and its parents) with mode 0700 when missing (``ssh-keygen``
+    does the same for ``~/.ssh``); an existing one is left as it is."""
+    if directory.is_dir():
+        return
+    try:
+        directory.mkdir(mode=KEY_DIR_MODE, parents=True)
+        os.chmod(directory, KEY_DIR_MODE)  # exactly 0700 whatever the umask
+    except FileExistsError:
+        if not directory.is_dir():
+            raise InputError(f"cannot write a key in {directory}: not a directory") from None
+    except OSError as exc:
+        raise GcsError(f"cannot create directory {directory}: {exc.strerror or exc}") from exc
+
+
 def write_key(path: str | os.PathLike[str], key: bytes, *, force: bool = False) -> bool:
     """Write ``key`` to ``path`` with mode 0600; returns True when a file was replaced.
 
-    InputError (one line) when the file exists and ``force`` is not given, or the directory
-    does not exist; GcsError when the file system refuses."""
+    A missing directory is created with mode 0700. InputError (one line) when the file exists
+    and ``force`` is not given; GcsError when the file system refuses."""
     if len(key) != KEY_BYTES:
         raise InputError(f"a signing key has {KEY_BYTES} bytes, not {len(key)}")
     target = Path(path)
-    if not target.parent.is_dir():
-        raise InputError(f"cannot write {target}: directory {target.parent} does not exist")
+    _make_key_directory(target.parent)
     if target.is_dir():
         raise InputError(f"{target} is a directory: give a file name")
     try:

@@ -69,11 +69,30 @@ def test_keygen_never_writes_through_a_symlink(
     assert code == 2 and victim.read_bytes() == b"keep"
 
 
-@pytest.mark.parametrize("where", ["missing/k", "."])
+def test_keygen_creates_a_missing_key_directory_with_mode_0700(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``keygen ~/.config/spherepilot/robot.key`` on a fresh home."""
+    key = tmp_path / "home" / ".config" / "spherepilot" / "robot.key"
+    old_umask = os.umask(0)
+    try:
+        code, _, err = run(capsys, "keygen", str(key))
+    finally:
+        os.umask(old_umask)
+    assert code == 0, err
+    assert len(key.read_bytes()) == 32 and mode(key) == 0o600
+    assert mode(key.parent) == 0o700
+    (tmp_path / "mine").mkdir(mode=0o755)
+    run(capsys, "keygen", str(tmp_path / "mine" / "k"))
+    assert mode(tmp_path / "mine") == 0o755  # an existing directory is left as it is
+
+
+@pytest.mark.parametrize("where", ["a-file/k", "."])
 def test_keygen_errors_are_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], where: str, monkeypatch: Any
 ) -> None:
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "a-file").write_text("not a directory")
     code, _, err = run(capsys, "keygen", where)
     assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
 
