@@ -40,6 +40,7 @@ from ground.params_client import ParamClient
 from ground.profile import Profile
 from ground.runlog import RunCatalog, RunLogError, TlogWriter, default_catalog_path
 from ground.statustext import SEVERITY_WARNING
+from ground.vehicle_transitions import why_auto_ended
 
 CONTROLLERS = {"fai-hsmc": 0, "ahsmc": 1, "hsmc": 2, "pid": 3}
 CONTROLLER_NAMES = {v: k for k, v in CONTROLLERS.items()}
@@ -281,11 +282,15 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
         texts = [t.text for t in link.texts.since(text_mark, sysid=v.sysid,
                                                   max_severity=SEVERITY_WARNING)]
         report["vehicle_warnings"] = texts
+        ended = why_auto_ended(link.texts.since(text_mark, sysid=v.sysid))
+        report["auto_ended"] = None if ended is None else ended.as_dict()
+        if ended is not None:
+            say(f"the vehicle: {ended.text}")
         complete = bool(report.get("telemetry", {}).get("complete", True))
         if not complete:
             left = report.get("telemetry", {}).get("left_auto_s")
-            cause = next((t for t in reversed(texts) if "failsafe" in t.lower()),
-                         texts[-1] if texts else "no reason given")
+            cause = ended.text if ended is not None else (
+                "the vehicle stated no cause" + (f"; last warning: {texts[-1]}" if texts else ""))
             report["ended_early"] = (f"the vehicle ended the {plan.word} at t = "
                                      f"{left if left is None else round(left, 2)} s: {cause}")
         outcome = "complete" if complete else "failed"
@@ -327,6 +332,8 @@ def format_report(report: dict[str, Any]) -> str:
         from ground.analysis.truth import format_truth_notes
 
         table += "\n" + format_truth_notes(report)
+    if isinstance(report.get("auto_ended"), dict):  # the vehicle's stated cause
+        table += f"\nthe vehicle: {report['auto_ended']['text']}"
     return table
 
 

@@ -404,5 +404,4 @@ def _stall(vehicle: Vehicle, drives: CanDriveClient, silence_s: float) -> None:
 
 def _clock_lost(vehicle: Vehicle) -> None:
     log.error("no encoder frame from the simulator: disarming")
-    vehicle.request_disarm("no encoder frame from the simulator")
-    vehicle.shutdown()
+    vehicle.shutdown("no encoder frame from the simulator")

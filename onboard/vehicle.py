@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+from onboard import transitions
 from onboard.config import VehicleConfig
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
@@ -55,7 +56,6 @@ from onboard.safety import (
     prearm_failures,
     safety_config,
 )
-from onboard import transitions
 from onboard.sensor_inputs import SensorInputs
 
 log = logging.getLogger("spherepilot.vehicle")
@@ -579,10 +579,12 @@ class Vehicle:
         """Ask for a disarm at the next tick (safe from any thread, e.g. a watchdog)."""
         self._disarm_request = reason
 
-    def shutdown(self) -> None:
-        """Disarm and leave the drives IDLE (the service calls it on the way out)."""
+    def shutdown(self, reason: str | None = None) -> None:
+        """Disarm and leave the drives IDLE (the service calls it on the way out, or with the
+        ``reason`` when the devices are gone)."""
+        cause = transitions.SERVICE_STOPPING if reason is None else transitions.failsafe(reason)
         with self._lock, contextlib.suppress(CommandError):
-            self._disarm(transitions.SERVICE_STOPPING)
+            self._disarm(cause)
 
 
 def _usable(health: EstimatorHealth) -> bool:
