@@ -20,6 +20,7 @@ from typing import NoReturn
 
 from ground import cli_logs, cli_params, commands, demo_command, fullstack_mc, keygen, run_command
 from ground.cli_common import PROG, add_json, add_link_options, emit, vehicle_link
+from ground.closed_pipe import run_quietly_on_closed_pipe
 from ground.errors import EXIT_USAGE, GcsError, InputError
 from ground.profile import Profile, ProfileError, load_profile
 
@@ -300,6 +301,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``spherepilot-gcs`` with ``argv`` (default: sys.argv); return the exit status."""
+    return run_quietly_on_closed_pipe(lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error already printed

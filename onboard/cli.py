@@ -18,6 +18,7 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+from onboard.closed_pipe import run_quietly_on_closed_pipe
 from onboard.devices import DeviceConfig
 from onboard.errors import ConfigError, SpherePilotError
 
@@ -156,6 +157,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``spherepilot-onboard`` with ``argv`` (default: sys.argv); return the exit status."""
+    return run_quietly_on_closed_pipe(lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error already printed

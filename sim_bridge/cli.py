@@ -13,6 +13,7 @@ import typing
 from collections.abc import Iterator, Sequence
 from typing import cast
 
+from onboard.closed_pipe import run_quietly_on_closed_pipe
 from sim_bridge.serve import add_serve_parser
 from sim_bridge.study_cli import add_study_parsers
 from sim_bridge.tuning.cli import add_tune_parser
@@ -150,6 +151,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The program with ``argv`` (default: sys.argv); return the exit status."""
+    return run_quietly_on_closed_pipe(lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if getattr(args, "rate_hz", 500.0) <= 0:
