@@ -177,8 +177,12 @@ def _add_params(sub: argparse._SubParsersAction[_Parser]) -> None:
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True,
                                parser_class=_Parser)
     lst = _subcommand(actions, "list", "every parameter (optionally matching a pattern)",
-                      "Fetch every parameter and print those matching --pattern.")
-    lst.add_argument("--pattern", metavar="GLOB", help="shell pattern, e.g. 'FAI_*'")
+                      "Fetch every parameter and print those matching PATTERN (MAVProxy's "
+                      "'param show FS_*'), case-insensitive.")
+    lst.add_argument("pattern", nargs="?", metavar="PATTERN", default=None,
+                     help="shell pattern, e.g. 'FS_*' (quote it from the shell)")
+    lst.add_argument("--pattern", dest="pattern_option", metavar="GLOB", default=None,
+                     help="the same pattern as an option")
     lst.set_defaults(handler=cli_params.list_params)
     get = _subcommand(actions, "get", "one parameter's value", "Read one parameter.")
     get.add_argument("name", type=cli_params.name_arg, metavar="NAME")

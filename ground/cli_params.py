@@ -52,9 +52,12 @@ def _show(value: float) -> str:
 
 
 def list_params(args: argparse.Namespace) -> int:
+    positional, option = args.pattern, getattr(args, "pattern_option", None)
+    if positional and option and positional != option:
+        raise InputError(f"two patterns ({positional!r}, --pattern {option!r}): give one")
+    pattern = (positional or option or "*").upper()
     with vehicle_link(args) as link:
         values = _fetch(args, ParamClient(link))
-    pattern = (args.pattern or "*").upper()
     shown = {n: p for n, p in sorted(values.items()) if fnmatch.fnmatchcase(n, pattern)}
     doc = {"total": len(values), "count": len(shown),
            "params": {n: shortest(p.value) for n, p in shown.items()}}

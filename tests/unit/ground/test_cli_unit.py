@@ -73,6 +73,10 @@ def test_given_params_then_list_get_set_print_json(capsys: pytest.CaptureFixture
     assert code == 0
     assert json.loads(out) == {"total": 5, "count": 2,
                                "params": {"FAI_K1": 0.697, "FAI_K2": 2.187}}
+    code, out, _err = run(capsys, *master(vehicle), "params", "list", "FAI_*", "--json")
+    assert code == 0 and json.loads(out)["count"] == 2  # positional, as MAVProxy's param show
+    code, _out, err = run(capsys, *master(vehicle), "params", "list", "FAI_*", "--pattern", "X*")
+    assert code == 2 and "give one" in err
     code, out, _err = run(capsys, *master(vehicle), "--json", "params", "set", "fai_k1", "0.8")
     assert code == 0
     assert json.loads(out) == {"name": "FAI_K1", "value": 0.8, "type": "REAL32", "index": 1,
