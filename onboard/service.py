@@ -34,6 +34,7 @@ from onboard.estimation.params import estimator_params, estimator_params_from_st
 from onboard.estimator_failsafe import EKF_FAILSAFE_PARAMS
 from onboard.failure_injection import FAILURE_PARAMS
 from onboard.log import LogWriter
+from onboard.log.recording import LOG_PARAMS, WINDOW_S, ArmedRecording
 from onboard.loop import LOOP_PARAMS, ControlLoop, OverrunWindow
 from onboard.mavlink.endpoint import MavlinkEndpoint
 from onboard.mavlink.signing import SigningConfig, read_key_file
@@ -112,7 +113,7 @@ def all_params() -> ParamStore:
     store = ParamStore()
     for group in (controller_params(), SAFETY_PARAMS, MODE_PARAMS, LOOP_PARAMS,
                   estimator_params(), EKF_FAILSAFE_PARAMS, FAILURE_PARAMS,
-                  DEVICE_WATCH_PARAMS):
+                  DEVICE_WATCH_PARAMS, LOG_PARAMS):
         store.register(group)
     return store
 
@@ -368,6 +369,8 @@ def _open_log(
                        meta={"controller": vehicle.controller.name})
 
     nans = (math.nan,) * len(DIAGNOSTIC_COLUMNS)
+    recording = ArmedRecording(writer.append, vehicle.params,
+                               round(WINDOW_S / vehicle.dt_s))  # armed + 2 s around (LOG_DISARMED)
 
     start = tick_start if tick_start is not None else [math.nan]
 
@@ -379,7 +382,7 @@ def _open_log(
         age_us = math.nan
         if drive is not None and drive.encoder_rx_time_s is not None:
             age_us = (drive.time_s - drive.encoder_rx_time_s) * 1e6
-        writer.append([
+        recording.row([
             t_s, est.x_m, est.xd_m_s, est.phi_rad, est.phid_rad_s, est.d_m_s2,
             reference.x_m, reference.xd_m_s, reference.xdd_m_s2, torque,
             raw["enc_pos_rad"], raw["enc_vel_rad_s"], raw["imu_pitch_rad"],
@@ -388,7 +391,7 @@ def _open_log(
             float(drive.encoder_frames) if drive is not None else math.nan,
             float(sum([d.late_frames for d in snaps])),
             *map(diag.get, DIAGNOSTIC_COLUMNS, nans),  # diag.get(name, nan), at C speed
-        ])
+        ], vehicle.armed)
 
     vehicle.log_row = row
     return writer

@@ -134,7 +134,10 @@ class Rig:
         self.served = serve_fn("--lockstep", "--course", "flat", "--endpoints",
                                str(self.endpoints), "--truth-log", str(self.truth_path),
                                *sim_args)
-        self.vehicle = onboard_fn(self.endpoints, "--params", str(workdir / "vehicle.parm"),
+        params = workdir / "vehicle.parm"
+        if not params.exists():  # the fault tests read the onboard log before the arm too
+            params.write_text("LOG_DISARMED 1\n")
+        self.vehicle = onboard_fn(self.endpoints, "--params", str(params),
                                   "--log-dir", str(self.log_dir), *onboard_args)
         self.seen = Seen()
 
