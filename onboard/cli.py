@@ -87,6 +87,9 @@ def _probe(args: argparse.Namespace) -> int:
         print(json.dumps(report, allow_nan=False))
     else:
         print(format_report(report))
+    if report["missing"]:
+        print(f"{PROG} probe: not found: {', '.join(report['missing'])}", file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_OK
 
 

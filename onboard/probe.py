@@ -3,8 +3,13 @@
 The bring-up tool: it asks each drive for its bus voltage, listens for ``seconds`` and reports
 per device whether it was found, its message rates over the listening window, its errors and
 its last values, as the JSON of interfaces.md (plus extra keys) or as a table. A device that
-cannot be opened is reported ``found: false`` with an ``error`` string; probing never fails
-because a device is missing.
+cannot be opened (missing, or a serial port another process holds: ports are opened
+exclusively) is reported ``found: false`` with an ``error`` string; ``missing`` lists every
+configured device not found, and the command then exits 1 after its report.
+
+Against a ``serve --lockstep`` simulator nothing streams: the plant (and with it every
+encoder, IMU and RTK message) advances only when a torque command steps it, and probe sends
+none, so the report says so (``note``) rather than leave "IMU NO" unexplained.
 """
 
 from __future__ import annotations
@@ -21,9 +26,9 @@ from onboard.drivers.imu import ImuReader, ImuSnapshot
 from onboard.drivers.rtk import RtkReader, RtkSnapshot
 from onboard.errors import DeviceError
 
-LOCKSTEP_NOTE = ("lockstep simulator: encoders, IMU and RTK stream only while torque commands "
-                 "advance the plant, and probe sends none; probe 'spherepilot-sim serve "
-                 "--realtime' to see them")
+LOCKSTEP_NOTE = ("lockstep simulator: it sends encoders, IMU and RTK only when a torque "
+                 "command steps the plant, and probe sends none, so it sees nothing; probe "
+                 "'spherepilot-sim serve --realtime' to see them")
 VOLTAGE_RETRY_S = 0.5  # re-ask drives that have not answered yet
 _TICK_S = 0.05
 
@@ -84,7 +89,17 @@ def run_probe(devices: DeviceConfig, seconds: float) -> Report:
                              errors.get("imu"))
         report["rtk"] = _rtk(devices, rtk.snapshot() if rtk else None, rtk0, elapsed,
                              errors.get("rtk"))
+        report["missing"] = missing_devices(devices, report)
     return report
+
+
+def missing_devices(devices: DeviceConfig, report: Report) -> list[str]:
+    """The configured devices the report did not find (``drive 0``, ``imu``, ``rtk``)."""
+    missing = [f"drive {d['node_id']}" for d in report["drives"] if not d["found"]]
+    for name, configured in (("imu", devices.imu), ("rtk", devices.rtk)):
+        if configured is not None and not report[name]["found"]:
+            missing.append(name)
+    return missing
 
 
 def _r(value: float | None, digits: int = 3) -> float | None:
@@ -210,6 +225,8 @@ def format_report(report: Report) -> str:
                      f"{can.get('malformed_frames', 0)} malformed"
                      + (f", other nodes {can['other_nodes']}" if can.get("other_nodes") else "")
                      + (f"; {can_error}" if can_error else ""))
+    if report.get("missing"):
+        lines.append(f"not found: {', '.join(report['missing'])}")
     if report.get("note"):
         lines.append(f"note: {report['note']}")
     return "\n".join(lines)

@@ -45,16 +45,21 @@ class SerialPort(Protocol):
 
 def open_serial(port: str, baud: int, label: str,
                 timeout_s: float = DEFAULT_READ_TIMEOUT_S) -> serial.SerialBase:
-    """Open ``port`` (a device path or a pyserial URL) at ``baud``; raise :class:`DeviceError`
+    """Open ``port`` (a device path or a pyserial URL) at ``baud``, exclusively (an advisory
+    lock, as pyserial's ``exclusive=True``: a second reader of the same port, e.g. ``probe``
+    beside ``run``, would steal bytes from the first); raise :class:`DeviceError`
     ``"<label> serial port <port> cannot be opened: <reason>; ..."`` when it cannot be."""
     try:
-        return serial.serial_for_url(port, baudrate=baud, timeout=timeout_s)
+        return serial.serial_for_url(port, baudrate=baud, timeout=timeout_s, exclusive=True)
     except (serial.SerialException, OSError, ValueError) as exc:
         code = getattr(exc, "errno", None)
         reason = os.strerror(code) if isinstance(code, int) and code > 0 else str(exc)
         hint = "check the cable and the configured port"
         if code == errno.EACCES:
             hint = "add this user to the 'dialout' group or fix the device permissions"
+        elif code in (errno.EAGAIN, errno.EWOULDBLOCK):
+            reason = "held by another process"
+            hint = "stop it first (spherepilot-onboard run? fuser " + port + ")"
         raise DeviceError(f"{label} serial port {port} cannot be opened: {reason}; {hint}") \
             from exc
 

@@ -70,7 +70,7 @@ def test_probe_json_reports_every_device(devices: str, capsys: pytest.CaptureFix
                                          ) -> None:
     code = main(["probe", "--sim-endpoints", devices, "--seconds", "0.6", "--json"])
     out = capsys.readouterr()
-    assert code == 0
+    assert code == 1  # drive 1 is missing
     doc = json.loads(out.out)  # exactly one JSON document on stdout
     check_schema(doc)
     d0, d1 = doc["drives"]
@@ -84,16 +84,18 @@ def test_probe_json_reports_every_device(devices: str, capsys: pytest.CaptureFix
     assert doc["rtk"]["found"] and doc["rtk"]["fix_quality"] == 4
     assert 5.0 < doc["rtk"]["rate_hz"] < 25.0
     assert "listening" in out.err and "note" not in doc
+    assert doc["missing"] == ["drive 1"] and "not found: drive 1" in out.err
 
 
 def test_probe_table_for_people(devices: str, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["probe", "--sim-endpoints", devices, "--seconds", "0.3"]) == 0
+    assert main(["probe", "--sim-endpoints", devices, "--seconds", "0.3"]) == 1
     table = capsys.readouterr().out
     assert "drive 0" in table and "drive 1" in table and "IDLE" in table
+    assert "not found: drive 1" in table
     assert "pitch 2.86 deg" in table and "fix 4" in table
 
 
-def test_missing_devices_are_reported_not_fatal(tmp_path: Path,
+def test_missing_devices_are_reported_and_exit_1(tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     with socket.socket() as s:  # a loopback port with no hub behind it
         s.bind(("127.0.0.1", 0))
@@ -102,7 +104,8 @@ def test_missing_devices_are_reported_not_fatal(tmp_path: Path,
                      clock="lockstep")
     code = main(["probe", "--sim-endpoints", path, "--seconds", "0.1", "--json"])
     out = capsys.readouterr()
-    assert code == 0
+    assert code == 1
+    assert json.loads(out.out)["missing"] == ["drive 0", "drive 1", "imu", "rtk"]
     doc = json.loads(out.out)
     check_schema(doc)
     assert [d["found"] for d in doc["drives"]] == [False, False]
