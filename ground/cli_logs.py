@@ -12,6 +12,7 @@ from ground.run_command import open_catalog
 from ground.run_traces import (
     plot_traced_run,
     run_experiment,
+    run_features,
     run_profile,
     run_tlog,
     traced_run,
@@ -41,7 +42,8 @@ def _report(run: Run) -> dict[str, Any]:
                                         sysid=run.vehicle_sysid)
         else:
             report = telemetry_indicators(run_tlog(run), run_experiment(run),
-                                          controller=run.controller, sysid=run.vehicle_sysid)
+                                          controller=run.controller, sysid=run.vehicle_sysid,
+                                          features=run_features(run))
     except TelemetryError as exc:
         raise GcsError(f"run {run.id}: no indicators from its tlog: {exc}") from exc
     report["run_id"], report["tlog"] = run.id, str(run.tlog)

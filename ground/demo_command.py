@@ -273,6 +273,7 @@ def demo_handler(args: argparse.Namespace) -> int:
                 try:
                     report = execute_run(link, catalog, experiment, args.controller,
                                          profile=profile, param_values=values,
+                                         course="paper",  # the course serve runs above
                                          extra_parameters={"demo": True, "sim": sim,
                                                            "sim_seed": args.seed,
                                                            "gains": gains})

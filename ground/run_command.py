@@ -186,18 +186,20 @@ class _Plan:
     analyse: Callable[[Path, str, int, dict[str, Any]], dict[str, Any]]  # tlog, ctl, sysid, extra
 
 
-def _experiment_plan(experiment: int) -> _Plan:
+def _experiment_plan(experiment: int, course: str) -> _Plan:
     from ground.analysis.metrics import EXPERIMENTS
-    from ground.analysis.telemetry import telemetry_indicators
+    from ground.analysis.telemetry import COURSE_FEATURES, telemetry_indicators
 
     exp = EXPERIMENTS[experiment]
 
     def analyse(tlog: Path, controller: str, sysid: int, extra: dict[str, Any]) -> dict[str, Any]:
-        return telemetry_indicators(tlog, exp, controller=controller, sysid=sysid, extra=extra)
+        return telemetry_indicators(tlog, exp, controller=controller, sysid=sysid,
+                                    features=COURSE_FEATURES[course],
+                                    extra={"course": course, **extra})
 
     return _Plan(f"experiment {experiment} ({exp.speed_mps:g} m/s for {exp.duration_s:g} s)",
                  "experiment", mission_items(exp.speed_mps, exp.duration_s), exp.duration_s,
-                 {"experiment": experiment, "speed_mps": exp.speed_mps,
+                 {"experiment": experiment, "speed_mps": exp.speed_mps, "course": course,
                   "duration_s": exp.duration_s,
                   "mission": [{"speed_mps": exp.speed_mps, "duration_s": exp.duration_s}]},
                  analyse)
@@ -216,7 +218,7 @@ def _profile_plan(profile: Profile) -> _Plan:
 
 
 def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, controller: str | None,
-                *, profile: Profile | None = None,
+                *, profile: Profile | None = None, course: str = "paper",
                 extra_parameters: dict[str, Any] | None = None,
                 param_values: Mapping[str, float] | None = None) -> dict[str, Any]:
     """The whole run on an open link: the paper's ``experiment`` or, instead, a speed
@@ -227,7 +229,7 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
     if (profile is None) == (experiment is None):
         raise InputError("give exactly one of an experiment (--exp) or a profile (--profile)")
     plan = _profile_plan(profile) if profile is not None else _experiment_plan(int(
-        experiment or 0))
+        experiment or 0), course)
     params = ParamClient(link)
     for param, value in (param_values or {}).items():
         params.set(param, float(value))
@@ -357,7 +359,8 @@ def run_handler(args: argparse.Namespace) -> int:
         link = Link.connect(link_options(args))
         try:
             report = execute_run(link, catalog, args.exp, args.controller,
-                                 profile=getattr(args, "profile", None))
+                                 profile=getattr(args, "profile", None),
+                                 course=getattr(args, "course", "paper"))
         finally:
             link.close()
     print_report(args, report)

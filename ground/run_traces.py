@@ -3,6 +3,7 @@ its experiment or speed profile, and the trace with the times worth marking."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +55,14 @@ def _load(run: Run, profile: Any) -> Any:
     return load_run(run_tlog(run), run_experiment(run), sysid=run.vehicle_sysid)
 
 
+def run_features(run: Run) -> Mapping[str, float]:
+    """The features of the course the run drove on (``run --course``; paper when not said)."""
+    from ground.analysis.telemetry import COURSE_FEATURES
+
+    course = (run.parameters or {}).get("course", "paper")
+    return COURSE_FEATURES.get(str(course), COURSE_FEATURES["paper"])
+
+
 def plot_traced_run(run: Run, out: Path) -> Path:
     """The run's error, pendulum, speed and torque panels as a PNG at ``out``: an experiment
     with the course features marked where reached (``telemetry.plot_runs``), a profile with its
@@ -65,7 +74,8 @@ def plot_traced_run(run: Run, out: Path) -> Path:
     traced = _load(run, profile)
     label = run.controller or run.id
     if profile is None:
-        return plot_runs({label: traced}, out, title=f"run {run.id}: experiment {run.experiment}")
+        return plot_runs({label: traced}, out, title=f"run {run.id}: experiment {run.experiment}",
+                         features=run_features(run))
     starts = [begin for begin, _ in traced.bounds[1:] if begin <= traced.trace.t_s[-1]]
     return plot_traces({label: traced.trace}, out, title=f"run {run.id}: profile {profile.name}",
                        features_s=starts)

@@ -95,6 +95,7 @@ def _experiment(args: argparse.Namespace) -> int:
     run = run_experiment(controller, setup)
     report = dict(run.report)
     report["preset"] = args.gains or preset
+    report["variant"] = settings  # what --gains, --fractional and --set changed from the preset
     report["seed"] = args.seed
     if args.plot:
         arrivals = cast(dict[str, float | None], run.report.get("feature_reached_s", {}))

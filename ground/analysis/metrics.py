@@ -271,9 +271,10 @@ _STATS: tuple[tuple[str, str], ...] = (
     ("ex_max_m", "e_x max (m)"), ("ex_rmse_m", "e_x RMSE (m)"),
     ("ephi_max_rad", "e_phi max (rad)"), ("ephi_rmse_rad", "e_phi RMSE (rad)"),
 )
+_RECOVERED = ("stage2", "recovered")  # a computed row: features recovered / features
 _HEAD_W = 9  # header cells are cut to this (or the widest value) to fit 4 reports + paper
 _RUN: tuple[tuple[str, str], ...] = (
-    ("converged", "converged"), ("tau_max_nm", "tau max (N m)"),
+    ("converged", "stage 1 converged"), ("tau_max_nm", "tau max (N m)"),
     ("tau_tv_nm_per_s", "tau TV (N m/s)"), ("sim_s", "sim (s)"),
 )
 
@@ -295,6 +296,8 @@ def _table_rows(names: Sequence[str],
     rows += [(f"  {label}", ("stage1", key)) for key, label in _STATS]
     rows += [("stage 2", None)]
     rows += [(f"  t_r {name} (s)", ("stage2", "t_r_s", name)) for name in names]
+    if names:  # disturbance recovery, apart from stage 1's convergence
+        rows += [(f"  recovered {names[0]}-{names[-1]}", _RECOVERED)]
     rows += [(f"  {label}", ("stage2", key)) for key, label in _STATS]
     rows += [("run", None)] + [(f"  {label}", (key,)) for key, label in _RUN]
     return rows + ([("  lost", ("lost",))] if lost else [])
@@ -325,9 +328,9 @@ def format_table(reports: Sequence[Mapping], paper: Mapping | None = None, *,
     refs = [None if paper is None else paper.get(key) for key in keys]
     beside = [paper is not None and not (share_paper and i + 1 < len(keys)
                                          and keys[i + 1] == key) for i, key in enumerate(keys)]
-    names: list[str] = []
-    for src in [*reports, *(ref for ref in refs if ref)]:
-        names += [n for n in src.get("stage2", {}).get("t_r_s", {}) if n not in names]
+    names: list[str] = []  # the features the runs' course has (a flat course: none)
+    for report in reports:
+        names += [n for n in report.get("stage2", {}).get("t_r_s", {}) if n not in names]
     head: list[list[str]] = [[], [], []]
     for r, ref_col in zip(reports, beside, strict=True):
         head[0] += [str(r.get("controller") or "?")] + ([""] if ref_col else [])
@@ -336,7 +339,10 @@ def format_table(reports: Sequence[Mapping], paper: Mapping | None = None, *,
     body: list[tuple[str, list[str]]] = []
     for label, path in _table_rows(names, lost=any("lost" in r for r in reports)):
         cells: list[str] = []
-        if path is not None:
+        if path == _RECOVERED:
+            for r, ref, ref_col in zip(reports, refs, beside, strict=True):
+                cells += [_recovered(r, names)] + ([_recovered(ref, names)] if ref_col else [])
+        elif path is not None:
             for r, ref, ref_col in zip(reports, refs, beside, strict=True):
                 for src in [r, ref] if ref_col else [r]:
                     found, value = _lookup(src, path)
@@ -356,5 +362,29 @@ def format_table(reports: Sequence[Mapping], paper: Mapping | None = None, *,
         f"{r.get('band', {}).get('hold_s')} s" for r in reports
     ):
         out.append(band)
+    out += [line for line in dict.fromkeys(_setup_line(r) for r in reports) if line]
     out.append("n.c. = not converged (or feature not reached); — = not available")
     return "\n".join(out)
+
+
+def _recovered(report: Mapping | None, names: Sequence[str]) -> str:
+    """``2/3``: the course features after which the run re-entered the band."""
+    found, times = _lookup(report, ("stage2", "t_r_s"))
+    if not found or not isinstance(times, Mapping):
+        return "—"
+    return f"{sum(times.get(n) is not None for n in names)}/{len(names)}"
+
+
+def _setup_line(report: Mapping) -> str:
+    """What a column ran: controller, preset and variant (settings changed from the preset),
+    course; empty when the report does not say (telemetry of another vehicle)."""
+    parts = [f"preset {report['preset']}"] if report.get("preset") else []
+    variant = report.get("variant")
+    if isinstance(variant, Mapping) and variant:
+        parts.append("variant " + ", ".join(f"{k}={v}" for k, v in sorted(variant.items())))
+    if report.get("course"):
+        parts.append(f"course {report['course']}")
+    if not parts:
+        return ""
+    return f"{report.get('controller') or '?'} exp {report.get('experiment', '?')} " \
+        f"({report.get('source', '')}): " + ", ".join(parts)

@@ -74,6 +74,11 @@ def _fmt(value: Any) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
+def _seconds(value: Any) -> str:
+    """``4.1 s``, or ``n.c.`` (not converged) without a unit."""
+    return _fmt(value) if value is None else f"{_fmt(value)} s"
+
+
 def indicator_lines(experiments: Mapping[int | str, Mapping[str, Any]]) -> list[str]:
     """One line per run (nominal experiments, then perturbed robots): cost, the indicators the
     cost reads."""
@@ -83,7 +88,7 @@ def indicator_lines(experiments: Mapping[int | str, Mapping[str, Any]]) -> list[
             lines.append(f"exp {number}: cost {e['cost']:.4g}, robot lost")
             continue
         lines.append(
-            f"exp {number}: cost {e['cost']:.4g}; t_r {_fmt(e['t_r_s'])} s, e_x RMSE "
+            f"exp {number}: cost {e['cost']:.4g}; t_r {_seconds(e['t_r_s'])}, e_x RMSE "
             f"{_fmt(e['ex_rmse1_m'])} / {_fmt(e['ex_rmse2_m'])} m, e_phi RMSE "
             f"{_fmt(e['ephi_rmse1_rad'])} / {_fmt(e['ephi_rmse2_rad'])} rad, tau TV "
             f"{_fmt(e['tau_tv_nm_per_s'])} N m/s, tau max {_fmt(e['tau_max_nm'])} N m"
