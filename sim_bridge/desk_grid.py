@@ -130,18 +130,27 @@ def run_grid(jobs: Sequence[GridJob], workers: int | None = None,
         return results
 
 
-def stderr_progress(what: str) -> Callable[[int, int], None]:
-    """A progress callback for stderr: an updating ``what: done/total`` line on a terminal,
-    one summary line (runs and wall time) otherwise."""
-    started = time.perf_counter()
-    tty = sys.stderr.isatty()
+def stderr_progress(what: str, *, tty: bool | None = None,
+                    clock: Callable[[], float] = time.perf_counter) -> Callable[[int, int], None]:
+    """A progress callback for stderr (never stdout: ``--json`` stays one document). On a
+    terminal an updating ``compare: 12/48 runs, 35 s, ~105 s left`` line; otherwise the same
+    line at every tenth of the runs; always a last ``what: N runs in S s`` line."""
+    started = clock()
+    tty = sys.stderr.isatty() if tty is None else tty
+    shown = [0]  # the last tenth reported (not a terminal)
 
     def report(done: int, total: int) -> None:
-        if tty:
-            print(f"\r{what}: {done}/{total} runs", end="", file=sys.stderr, flush=True)
+        elapsed_s = clock() - started
         if done == total:
-            wall_s = time.perf_counter() - started
-            print(f"{chr(13) if tty else ''}{what}: {total} runs in {wall_s:.1f} s",
-                  file=sys.stderr, flush=True)
+            print(f"{chr(13) if tty else ''}{what}: {total} runs in {elapsed_s:.1f} s"
+                  + (" " * 12 if tty else ""), file=sys.stderr, flush=True)
+            return
+        left = f", ~{elapsed_s / done * (total - done):.0f} s left" if done else ""
+        text = f"{what}: {done}/{total} runs, {elapsed_s:.0f} s{left}"
+        if tty:
+            print(f"\r{text}   ", end="", file=sys.stderr, flush=True)
+        elif (tenth := done * 10 // total) > shown[0]:
+            shown[0] = tenth
+            print(text, file=sys.stderr, flush=True)
 
     return report

@@ -192,7 +192,7 @@ def main(args: argparse.Namespace) -> int:
     variants = select_variants(args.variants)
     experiments = list(dict.fromkeys(args.exp))
     results = run_ablation(experiments, variants, gains_file=args.gains, workers=args.workers,
-                           keep_traces=bool(args.out), quiet=args.json)
+                           keep_traces=bool(args.out), quiet=False)  # stderr, with --json too
     document = ablation_document(results, variants)
     paths = write_ablation_figures(results, args.out) if args.out else []
     if args.json:

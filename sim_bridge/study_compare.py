@@ -125,8 +125,8 @@ def write_compare_figures(run: CompareRun, out_dir: str | Path,
 
 def main(args: argparse.Namespace) -> int:
     """``spherepilot-sim compare`` (parser in :mod:`sim_bridge.study_cli`)."""
-    run = run_compare(args.exp, args.controllers, gains_dir=args.gains_dir,
-                      workers=args.workers, keep_traces=bool(args.out), quiet=args.json)
+    run = run_compare(args.exp, args.controllers, gains_dir=args.gains_dir,  # progress: stderr
+                      workers=args.workers, keep_traces=bool(args.out), quiet=False)
     document = compare_document(run)
     paths = write_compare_figures(run, args.out) if args.out else []
     if args.json:

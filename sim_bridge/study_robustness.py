@@ -226,7 +226,7 @@ def main(args: argparse.Namespace) -> int:
     """``spherepilot-sim robustness`` (parser in :mod:`sim_bridge.study_cli`)."""
     document = run_robustness(args.controllers, args.speeds, args.seeds,
                               families=args.families, seed=args.seed, gains_dir=args.gains_dir,
-                              workers=args.workers, quiet=args.json)
+                              workers=args.workers, quiet=False)  # stderr, with --json too
     paths = []
     if args.out:
         from ground.analysis.plots_sweep import plot_speed_sweep
