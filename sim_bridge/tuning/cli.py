@@ -10,13 +10,12 @@ from collections.abc import Container, Iterable
 from typing import Any
 
 DEFAULT_BUDGET = 200
-"""Evaluations per tuning run, the same for every controller (a fair comparison), chosen so
-that the slowest controller finishes in ~10 min on this shared 2-core machine. Measured with 2
-workers (bench/tune_bench.py): a surviving candidate takes 1.45 s of processor time for hsmc,
-2.1 s for fai-hsmc at alpha = 1 and up to 3.2 s at alpha < 1 (83 and 37-57 evaluations/min on
-an idle machine); while other jobs shared the cores a full hsmc run of 300 evaluations took
-11.5 min (26/min), which puts fai-hsmc at ~15 min. 200 evaluations (10 generations of 20):
-hsmc ~8 min and fai-hsmc ~10 min shared, 3-5 min idle."""
+"""Evaluations per tuning run, the same for every controller (a fair comparison). One
+evaluation (the 7 desk runs of COST_HELP) of a candidate that survives them all takes 1.1 s of
+processor time for hsmc, pid and ahsmc and 1.9 s for fai-hsmc (its default preset; measured
+2026-12-18 in one process, time.process_time); 200 of them on 2 free cores: ~2 min for hsmc,
+~3 min for fai-hsmc, plus the pool's start. Lost candidates cost less. A shared machine is
+slower in proportion: 20 hsmc evaluations took 229 s at a load of 14 on 2 cores."""
 
 COST_HELP = (
     "Cost (the same for every controller; sim_bridge/tuning/cost.py): over experiments 1-3 "
@@ -41,7 +40,8 @@ def add_tune_parser(sub: Any, controllers: Iterable[str] | Container[str]) -> No
     p.add_argument("--controller", choices=controllers, metavar="NAME",
                    help="one of %(choices)s (required unless --convert)")
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
-                   help="cost evaluations, exactly (default %(default)s: ~10 min on 2 cores)")
+                   help="cost evaluations, exactly (default %(default)s: ~2 min for hsmc, "
+                        "~3 min for fai-hsmc on 2 free cores)")
     p.add_argument("--seed", type=int, default=0, help="optimiser seed (default %(default)s)")
     p.add_argument("--out", metavar="FILE.toml",
                    help="write the best gains here (experiment --gains reads it)")
