@@ -46,8 +46,9 @@ realtime-check: $(STAMP)
 	$(BIN)/python -m bench.realtime_check --hog --json bench/realtime-hog.json; h=$$?; \
 	test $$q -eq 0 -a $$h -eq 0
 
-# docs/results.md and docs/figures/: compare, ablate and robustness on the desk (~5 min on 2 free
-# cores; uses docs/gains/<controller>.toml where present).
+# docs/results.md and docs/figures/: compare, ablate and robustness on the desk (~10 min: the last
+# run took 588 s, docs/results.json wall_s; far longer on a busy machine: 14 min for the first
+# three of five stages at a load of 10; uses docs/gains/<controller>.toml where present).
 results: $(STAMP)
 	$(BIN)/python -m sim_bridge.results
 
