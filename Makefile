@@ -47,8 +47,8 @@ realtime-check: $(STAMP)
 	test $$q -eq 0 -a $$h -eq 0
 
 # docs/results.md and docs/figures/: compare, ablate and robustness on the desk (~10 min: the last
-# run took 588 s, docs/results.json wall_s; far longer on a busy machine: 14 min for the first
-# three of five stages at a load of 10; uses docs/gains/<controller>.toml where present).
+# run took 588 s, docs/results.json wall_s; far longer on a busy machine: 14 min at a load of
+# 10 for all but the last two robustness families; uses docs/gains/<controller>.toml if present).
 results: $(STAMP)
 	$(BIN)/python -m sim_bridge.results
 
