@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from onboard import transitions
+from onboard.can_bus_events import CanBusEvents
 from onboard.config import VehicleConfig
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
@@ -61,7 +62,8 @@ from onboard.sensor_inputs import SensorInputs
 log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
 GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
-_SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT  # a lost, not failed, drive
+# a lost, not failed, drive (bus-off included: it may come back; the drive-loss brake decides)
+_SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT | DriveFault.BUS_OFF
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
 TELEMETRY_STALE_S = 0.5  # wall time without a tick: telemetry goes stale-safe (a lockstep
@@ -132,7 +134,10 @@ class Vehicle:
         self._diagnostics: dict[str, float] = {}
         self._seen = {"encoder": -1, "imu": -1, "rtk": -1.0}
         self._rtk_events = RtkEvents()
-        self._telemetry = Telemetry()
+        origin = config.origin
+        self._telemetry = Telemetry(home_lat_deg=origin.lat_deg, home_lon_deg=origin.lon_deg,
+                                    home_alt_m=origin.altitude_msl_m,
+                                    home_heading_deg=origin.heading_deg)
         self._telemetry_every = max(1, round(rate_hz / TELEMETRY_HZ))
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
@@ -140,6 +145,7 @@ class Vehicle:
         self.snaps: list[DriveSnapshot] = []  # this tick's drive snapshots, in node order
         self._drive_loss = DriveLossReaction()
         self._late = LateFrameWarner()
+        self._can_events = CanBusEvents()
         self.loop_healthy = True
         self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan,
                     "imu_rate_rad_s": math.nan, "imu_t_s": -math.inf}
@@ -240,8 +246,11 @@ class Vehicle:
         self._ticks += 1
         if self._ticks % self._telemetry_every == 0:
             self._telemetry = self._build_telemetry(health, snaps)
+            for severity, text in self._can_events.update(drives.bus_health()):
+                self._statustext(severity, text)
         if self._ticks % self._bus_poll_every == 0:
-            self.devices.drives.request_bus_voltage(LONG_AXIS_NODE)
+            drives.request_bus_voltage(LONG_AXIS_NODE)
+            drives.poll_bus_state()
 
     def _follow_rtk_events(self, health: EstimatorHealth) -> None:
         """A position reset moves the active mode's reference with the estimate; RTK resets,
@@ -269,8 +278,8 @@ class Vehicle:
                 velocity = 0.0
             self.raw["enc_pos_rad"], self.raw["enc_vel_rad_s"] = position, velocity
             t_m = t_s
-            if self._stamp_by_reception and drive.encoder_rx_time_s is not None:
-                t_m = t_s - max(0.0, drive.time_s - drive.encoder_rx_time_s)
+            if self._stamp_by_reception and drive.encoder_stamp_s is not None:
+                t_m = t_s - max(0.0, drive.time_s - drive.encoder_stamp_s)
             encoder = self.failures.encoder(position, velocity)
             if encoder is not None:
                 self.inputs.encoder(t_m, *encoder)
@@ -457,11 +466,20 @@ class Vehicle:
             return CommandOutcome(ACCEPTED)
 
     def change_speed(self, speed_m_s: float) -> CommandOutcome:
+        """GUIDED: the speed to hold; AUTO: the current segment's speed until the next one
+        (ArduPilot Rover's DO_CHANGE_SPEED in a mission); HOLD stands still: 0 is accepted
+        (nothing to change), any other speed refused."""
         reason = check_speed_setpoint(speed_m_s, self.failsafes.config)
         if reason is not None:
             return CommandOutcome(DENIED, f"speed refused: {reason}")
         with self._lock:
-            self.guided.set_speed(speed_m_s)
+            if self.mode is self.auto:
+                self.auto.set_speed(speed_m_s)
+            elif self.mode is self.guided:
+                self.guided.set_speed(speed_m_s)
+            elif speed_m_s != 0.0:
+                return CommandOutcome(DENIED, f"speed refused: {self.mode.name} stands still "
+                                      "(switch to GUIDED or AUTO)")
             return CommandOutcome(ACCEPTED)
 
     def velocity_setpoint(self, vx_m_s: float) -> CommandOutcome:
@@ -540,6 +558,7 @@ class Vehicle:
             motors_healthy=all(health.drives_healthy) and not any(health.drive_errors),
             estimator_healthy=(est.health.ready and not est.health.diverged
                                and not self.ekf_failsafe.engaged),
+            prearm_ok=not prearm_failures(health, self.failsafes.config),
         )
         return replace(
             self._telemetry,
@@ -547,6 +566,9 @@ class Vehicle:
             armed=self.armed,
             custom_mode=self.mode.number,
             system_status=status,
+            mission_items=2 * len(self.auto.mission.segments),
+            mission_run=self.auto.runs,
+            mission_segment=self.auto.current,
             x_m=_finite_or(est.x_m, 0.0),
             vx_m_s=_finite_or(est.xd_m_s, 0.0),
             phi_rad=_finite_or(est.phi_rad, 0.0),

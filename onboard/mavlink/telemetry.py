@@ -16,6 +16,7 @@ from importlib import metadata
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from onboard.mavlink import status_messages as sm
 from onboard.mavlink.heartbeat import heartbeat
 from onboard.mavlink.link import Message
 from onboard.mavlink.vehicle_api import CommandOutcome, Telemetry
@@ -42,8 +43,11 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_BATTERY_STATUS: 1.0,
     MSG_NAMED_VALUE_FLOAT: 10.0,
     MSG_ESTIMATOR_STATUS: 5.0,
+    sm.MSG_MISSION_CURRENT: 1.0,
 }
-"""Streams sent without being asked (Hz); every one of them can be re-timed or disabled."""
+"""Streams sent without being asked (Hz); every one of them can be re-timed or disabled.
+EXTENDED_SYS_STATE, HOME_POSITION and CURRENT_MODE stream only when asked for (MAVSDK asks for
+EXTENDED_SYS_STATE at 1 Hz)."""
 MIN_INTERVAL_US = 5_000  # 200 Hz
 MAX_INTERVAL_US = 60_000_000  # one a minute
 NAME_CHARS = 10  # NAMED_VALUE_FLOAT.name
@@ -51,13 +55,18 @@ EARTH_RADIUS_M = 6_378_137.0
 UINT16_MAX = 0xFFFF
 CAPABILITIES = (
     mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
 )
-"""AUTOPILOT_VERSION.capabilities (MAV_PROTOCOL_CAPABILITY has no bit for signing)."""
+"""AUTOPILOT_VERSION.capabilities, each one true: MAVLink 2, MISSION_ITEM and MISSION_ITEM_INT
+(both are answered), REAL32 parameters (C cast and bytewise encodings agree on them),
+COMMAND_INT and SET_POSITION_TARGET_LOCAL_NED. Not set: fence and rally missions, FTP, terrain,
+global-frame setpoints, flight termination, compass calibration, parameter extensions
+(MAV_PROTOCOL_CAPABILITY has no bit for signing)."""
 
 _S = mavlink2
 _IMU_BITS = _S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -86,12 +95,15 @@ def _f(value: float) -> float:
 
 def sensor_bits(t: Telemetry) -> tuple[int, int, int]:
     """SYS_STATUS (present, enabled, healthy): a present sensor is enabled; health is true
-    only for a present, healthy sensor. The estimator counts as AHRS (always present). There is
+    only for a present, healthy sensor. The estimator counts as AHRS (always present); the
+    arming checks are PREARM_CHECK (healthy when they pass, as ArduPilot reports). There is
     no geofence; its health bit means "not breached" and is set, as ArduPilot does (otherwise
     MAVProxy announces a fence breach)."""
     s = t.sensors
-    present = enabled = _AHRS_BITS
+    present = enabled = _AHRS_BITS | _S.MAV_SYS_STATUS_PREARM_CHECK
     health = (_AHRS_BITS if s.estimator_healthy else 0) | _S.MAV_SYS_STATUS_GEOFENCE
+    if s.prearm_ok:
+        health |= _S.MAV_SYS_STATUS_PREARM_CHECK
     for is_present, healthy, bits in (
         (s.imu_present, s.imu_healthy, _IMU_BITS),
         (s.gps_present, s.gps_healthy, _GPS_BITS),
@@ -195,7 +207,11 @@ def estimator_status(t: Telemetry) -> Message:
     )  # fmt: skip
 
 
-def battery_status(t: Telemetry) -> Message:
+def battery_status(t: Telemetry) -> Message | None:
+    """The drive bus as the battery; None while its voltage is unknown (cell 0 = UINT16_MAX
+    would read as 65.535 V: MAVSDK shows that)."""
+    if not math.isfinite(t.battery_voltage_v):
+        return None
     voltages = [UINT16_MAX] * 10
     voltages[0] = _clamp_int(t.battery_voltage_v * 1000.0, 0, UINT16_MAX - 1, UINT16_MAX)
     return _S.MAVLink_battery_status_message(
@@ -284,6 +300,10 @@ BUILDERS: dict[int, _Builder] = {
     MSG_BATTERY_STATUS: _one(battery_status),
     MSG_ESTIMATOR_STATUS: _one(estimator_status),
     MSG_NAMED_VALUE_FLOAT: lambda t, _errors: named_value_floats(t),
+    sm.MSG_EXTENDED_SYS_STATE: _one(sm.extended_sys_state),
+    sm.MSG_HOME_POSITION: _one(sm.home_position),
+    sm.MSG_MISSION_CURRENT: _one(sm.mission_current),
+    sm.MSG_CURRENT_MODE: _one(sm.current_mode),
 }
 """Every message that can be streamed or requested from the snapshot."""
 

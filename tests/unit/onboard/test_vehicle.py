@@ -9,10 +9,12 @@ from typing import Any
 import pytest
 
 from onboard.config import VehicleConfig
+from onboard.drivers.can_bus_health import CanBusHealth
 from onboard.drivers.drive_types import DriveFault
 from onboard.estimation import EstimatorParams, PlanarEstimator
 from onboard.mavlink.vehicle_api import ACCEPTED, DENIED, FAILED
 from onboard.modes import Mission, SpeedSegment
+from onboard.protocols.can_error_frame import BusState
 from onboard.service import all_params
 from onboard.vehicle import Devices, Vehicle
 
@@ -26,9 +28,11 @@ class FakeDrives:
         self.axis_state: Any = None
         self.heartbeats = 0
         self.config = SimpleNamespace(encoder_late_s=0.01)
+        self.bus_state = BusState.ACTIVE
+        self.lost_fault = DriveFault.ENCODER_TIMEOUT
 
     def snapshot(self, node: int) -> SimpleNamespace:
-        faults = DriveFault.NONE if self.healthy else DriveFault.ENCODER_TIMEOUT
+        faults = DriveFault.NONE if self.healthy else self.lost_fault
         return SimpleNamespace(encoder_frames=0, pos_rad=None, vel_rad_s=None, found=True,
                                healthy=self.healthy, axis_error=0, bus_voltage_v=24.0,
                                bus_current_a=0.5, axis_state=self.axis_state,
@@ -50,6 +54,12 @@ class FakeDrives:
 
     def request_bus_voltage(self, node: int) -> bool:
         return True
+
+    def bus_health(self) -> CanBusHealth:
+        return CanBusHealth("fake", self.bus_state, 0, 0, None, None, None)
+
+    def poll_bus_state(self) -> None:
+        pass
 
 
 def make_vehicle() -> tuple[Vehicle, FakeDrives, list[str]]:
@@ -110,6 +120,18 @@ def test_given_bad_speeds_then_denied_with_a_reason(speed: float) -> None:
     vehicle, _, _ = make_vehicle()
     outcome = vehicle.change_speed(speed)
     assert outcome.result == DENIED and outcome.text
+
+
+def test_given_each_mode_then_change_speed_acts_only_where_the_mode_drives() -> None:
+    vehicle, _, _ = make_vehicle()
+    assert vehicle.change_speed(1.0).result == DENIED  # HOLD stands still: not a silent yes
+    assert vehicle.change_speed(0.0).result == ACCEPTED  # standing still is what it does
+    assert vehicle.set_mode(15).result == ACCEPTED
+    assert vehicle.change_speed(1.0).result == ACCEPTED and vehicle.guided.target_m_s == 1.0
+    assert vehicle.upload_mission(Mission((SpeedSegment(3.0, duration_s=20.0),))).result == ACCEPTED
+    assert vehicle.set_mode(10).result == ACCEPTED
+    assert vehicle.change_speed(2.0).result == ACCEPTED and vehicle.auto.target_m_s == 2.0
+    assert vehicle.guided.target_m_s == 1.0
 
 
 def test_given_modes_then_unknown_and_empty_auto_are_denied() -> None:
@@ -199,3 +221,20 @@ def test_given_a_lost_closed_loop_request_then_it_is_sent_again_then_disarm() ->
     vehicle.tick(0.01)
     assert not vehicle.armed
     assert "Failsafe: drive 0 not in closed loop: disarming" in texts
+
+
+def test_given_a_bus_off_while_armed_then_it_is_reported_and_handled_as_a_lost_drive() -> None:
+    vehicle, drives, texts = make_vehicle()
+    vehicle.arm(True, force=True)
+    drives.healthy, drives.lost_fault = False, DriveFault.BUS_OFF
+    drives.bus_state = BusState.BUS_OFF
+    for k in range(1, 21):
+        vehicle.tick(0.002 * k)
+    assert "CAN bus-off: drives unreachable" in texts
+    assert not any("drive 0 fault" in t for t in texts)  # lost (may come back), not failed
+    assert not vehicle.armed and drives.commands[-1] == ("torque", 0.0)
+    drives.healthy, drives.bus_state = True, BusState.ACTIVE
+    for k in range(21, 41):
+        vehicle.tick(0.002 * k)
+    assert "CAN bus error-active after bus-off" in texts
+    assert sum(t.startswith("CAN bus-off") for t in texts) == 1
