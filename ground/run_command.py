@@ -132,10 +132,13 @@ def raise_stream_rates(link: Link) -> dict[str, float]:
     return rates
 
 
-def _wait_mission(link: Link, duration_s: float, abort: threading.Event | None = None) -> str:
-    """Until the vehicle leaves AUTO (or disarms) or ``duration_s`` + margin of vehicle time
-    passed since AUTO began; progress on stderr. Returns why it stopped waiting (RunAbortedError
-    once ``abort`` is set)."""
+def _wait_mission(link: Link, duration_s: float, abort: threading.Event | None = None,
+                  text_mark: int | None = None) -> str:
+    """Until the vehicle leaves AUTO (or disarms: its heartbeat, or its own ``Mode AUTO->...``
+    / ``Disarmed: ...`` text after ``text_mark``, which also catches an AUTO that ended before
+    a heartbeat showed it) or ``duration_s`` + margin of vehicle time passed since AUTO began;
+    progress on stderr. Returns why it stopped waiting (RunAbortedError once ``abort`` is
+    set)."""
     start_boot_s: float | None = None
     wall_deadline = time.monotonic() + 3.0 * duration_s + 30.0  # a frozen vehicle clock
     next_note = 0.0
@@ -150,7 +153,11 @@ def _wait_mission(link: Link, duration_s: float, abort: threading.Event | None =
         if msg is None or not link.from_vehicle(msg):
             continue
         mtype = msg.get_type()
-        if mtype == "HEARTBEAT":
+        if mtype == "STATUSTEXT" and text_mark is not None:
+            ended = why_auto_ended(link.texts.since(text_mark, sysid=msg.get_srcSystem()))
+            if ended is not None:
+                return f"the vehicle: {ended.text}"
+        elif mtype == "HEARTBEAT":
             auto = int(msg.custom_mode) == AUTO_MODE and _is_armed(msg)
             if auto:
                 seen_auto = True
@@ -280,7 +287,7 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
         _arm_when_ready(link)
         commands.set_mode(link, commands.ModeRequest(name="AUTO"))
         say("armed, AUTO: running")
-        why = _wait_mission(link, plan.wait_s, abort)
+        why = _wait_mission(link, plan.wait_s, abort, text_mark)
         say(f"mission over ({why}): HOLD, disarm")
         commands.set_mode(link, commands.ModeRequest(name="HOLD"))
         if _is_armed(link.last_heartbeat()):
@@ -291,8 +298,10 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
         try:
             report = plan.analyse(run.tlog, name, v.sysid, {
                 "run_id": run.id, "tlog": str(run.tlog), "stream_rates_hz": rates})
-        except TelemetryError as exc:
-            raise StageError(f"indicators from {run.tlog}: {exc}") from exc
+        except TelemetryError as exc:  # e.g. AUTO ended before a heartbeat showed it
+            ended = why_auto_ended(link.texts.since(text_mark, sysid=v.sysid))
+            cause = "" if ended is None else f" (the vehicle: {ended.text})"
+            raise StageError(f"indicators from {run.tlog}: {exc}{cause}") from exc
         texts = [t.text for t in link.texts.since(text_mark, sysid=v.sysid,
                                                   max_severity=SEVERITY_WARNING)]
         report["vehicle_warnings"] = texts

@@ -58,6 +58,7 @@ from onboard.safety import (
     safety_config,
 )
 from onboard.sensor_inputs import SensorInputs
+from onboard.sensor_readout import SensorReadout
 
 log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
@@ -102,9 +103,6 @@ class Vehicle:
         self.inputs = SensorInputs(estimator, config.origin, config.mounting)
         self.params = params
         self.dt_s = 1.0 / rate_hz
-        self._stamp_by_reception = stamp_by_reception
-        """Wall clock: an encoder sample is as old as the frame's reception says (lockstep: the
-        period's frames are the tick's, and the simulated reception time is the last tick's)."""
         self._statustext = statustext
         self._wall_fn = wall_fn
         self._lock = threading.RLock()
@@ -132,7 +130,6 @@ class Vehicle:
         self._torque_nm = 0.0
         self._reference = Reference(0.0, 0.0)
         self._diagnostics: dict[str, float] = {}
-        self._seen = {"encoder": -1, "imu": -1, "rtk": -1.0}
         self._rtk_events = RtkEvents()
         origin = config.origin
         self._telemetry = Telemetry(home_lat_deg=origin.lat_deg, home_lon_deg=origin.lon_deg,
@@ -147,8 +144,9 @@ class Vehicle:
         self._late = LateFrameWarner()
         self._can_events = CanBusEvents()
         self.loop_healthy = True
-        self.raw = {"enc_pos_rad": math.nan, "enc_vel_rad_s": math.nan, "imu_pitch_rad": math.nan,
-                    "imu_rate_rad_s": math.nan, "imu_t_s": -math.inf}
+        self._readout = SensorReadout(self.inputs, self.failures,
+                                      stamp_by_reception=stamp_by_reception)
+        self.raw = self._readout.raw  # the last raw samples (the onboard log's)
         self._disarm_request: str | None = None
         self._axis = DriveAxisWatch(devices.drives, LONG_AXIS_NODE)
         self._warned_inconsistent = False
@@ -267,42 +265,8 @@ class Vehicle:
         return snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes and snaps else None
 
     def _read_sensors(self, t_s: float, snaps: list[DriveSnapshot]) -> None:
-        nodes = self.devices.nodes
-        drive = (snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes
-                 else self.devices.drives.snapshot(LONG_AXIS_NODE))
-        position = drive.pos_rad
-        if drive.encoder_frames != self._seen["encoder"] and position is not None:
-            self._seen["encoder"] = drive.encoder_frames
-            velocity = drive.vel_rad_s
-            if velocity is None:
-                velocity = 0.0
-            self.raw["enc_pos_rad"], self.raw["enc_vel_rad_s"] = position, velocity
-            t_m = t_s
-            if self._stamp_by_reception and drive.encoder_stamp_s is not None:
-                t_m = t_s - max(0.0, drive.time_s - drive.encoder_stamp_s)
-            encoder = self.failures.encoder(position, velocity)
-            if encoder is not None:
-                self.inputs.encoder(t_m, *encoder)
-        if self.devices.imu is not None:
-            imu = self.devices.imu.latest()
-            if imu is not None and imu.sequence != self._seen["imu"]:
-                self._seen["imu"] = imu.sequence
-                measured_at_s = self.inputs.imu_measured_at(t_s, imu.device_time_s)
-                if imu.sample.euler is not None:
-                    self.raw["imu_pitch_rad"] = imu.sample.euler.pitch_rad
-                    self.raw["imu_t_s"] = measured_at_s
-                rate = imu.sample.rate_of_turn_rad_s
-                self.raw["imu_rate_rad_s"] = rate.y if rate is not None else math.nan
-                sample = self.failures.imu(imu.sample)
-                if sample is not None:
-                    self.inputs.imu(measured_at_s, sample)
-        if self.devices.rtk is not None:
-            fix = self.devices.rtk.latest()
-            if fix.gga is not None and fix.gga_rx_time_s != self._seen["rtk"]:
-                self._seen["rtk"] = fix.gga_rx_time_s or 0.0
-                injected = self.failures.rtk((fix.gga, fix.vtg, fix.gst))
-                if injected is not None:
-                    self.inputs.rtk(t_s, *injected)
+        drive = self._long_axis(snaps) or self.devices.drives.snapshot(LONG_AXIS_NODE)
+        self._readout.read(t_s, drive, self.devices.imu, self.devices.rtk)
 
     def _health(self, snaps: list[DriveSnapshot] | None = None) -> VehicleHealth:
         """Health now; ``snaps`` are this tick's drive snapshots (taken now if None)."""

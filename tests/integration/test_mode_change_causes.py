@@ -19,7 +19,8 @@ from tests.integration.test_gcs_profile import Robot
 FIRST_CONTACT_S = "60"  # the onboard service starts slowly on a loaded machine
 RUN_LIMIT_S = 400.0  # lockstep runs at a tenth of real time on a saturated machine
 WALK = '[[segment]]\nspeed_m_s = 1.5\nduration_s = 3.0\n'
-SPRINT = '[[segment]]\nspeed_m_s = 4.0\nduration_s = 10.0\n'
+# a walk first: the step to 4 m/s leans the pendulum past LEAN_MAX after heartbeats showed AUTO
+SPRINT = WALK + '[[segment]]\nspeed_m_s = 4.0\nduration_s = 10.0\n'
 
 
 @pytest.fixture
@@ -70,7 +71,7 @@ def test_given_a_normal_end_then_a_failsafe_then_run_reports_the_vehicles_cause(
 
     assert robot.gcs("params", "set", "LEAN_MAX", "10").returncode == 0
     cut = robot.gcs("run", "--profile", str(sprint), "--json", *catalog, timeout_s=RUN_LIMIT_S)
-    assert cut.returncode == 1, (cut.stderr[-3000:], robot.onboard_log())
+    assert cut.returncode == 1 and cut.stdout, (cut.stderr[-3000:], robot.onboard_log())
     report = json.loads(cut.stdout)
     ended = report["auto_ended"]
     assert (ended["from"], ended["to"]) == ("AUTO", "HOLD"), ended
