@@ -20,6 +20,7 @@ from typing import NoReturn
 
 from ground import cli_logs, cli_params, commands, demo_command, fullstack_mc, keygen, run_command
 from ground.cli_common import PROG, add_json, add_link_options, emit, vehicle_link
+from ground.closed_pipe import run_quietly_on_closed_pipe
 from ground.errors import EXIT_USAGE, GcsError, InputError
 from ground.profile import Profile, ProfileError, load_profile
 from ground.web.command import add_web, add_web_options
@@ -177,8 +178,12 @@ def _add_params(sub: argparse._SubParsersAction[_Parser]) -> None:
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True,
                                parser_class=_Parser)
     lst = _subcommand(actions, "list", "every parameter (optionally matching a pattern)",
-                      "Fetch every parameter and print those matching --pattern.")
-    lst.add_argument("--pattern", metavar="GLOB", help="shell pattern, e.g. 'FAI_*'")
+                      "Fetch every parameter and print those matching PATTERN (MAVProxy's "
+                      "'param show FS_*'), case-insensitive.")
+    lst.add_argument("pattern", nargs="?", metavar="PATTERN", default=None,
+                     help="shell pattern, e.g. 'FS_*' (quote it from the shell)")
+    lst.add_argument("--pattern", dest="pattern_option", metavar="GLOB", default=None,
+                     help="the same pattern as an option")
     lst.set_defaults(handler=cli_params.list_params)
     get = _subcommand(actions, "get", "one parameter's value", "Read one parameter.")
     get.add_argument("name", type=cli_params.name_arg, metavar="NAME")
@@ -229,6 +234,9 @@ def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
                     "catalog and print the indicators from telemetry (an experiment's beside "
                     "the paper's; a profile's per segment) with progress on stderr.")
     _experiment_args(p, default_exp=None)
+    p.add_argument("--course", choices=("paper", "flat"), default="paper",
+                   help="the course the vehicle drives on (serve --course): its features D1-D3 "
+                        "are reported and plotted, a flat course has none (default paper)")
     p.set_defaults(handler=run_command.run_handler)
 
 
@@ -306,6 +314,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``spherepilot-gcs`` with ``argv`` (default: sys.argv); return the exit status."""
+    return run_quietly_on_closed_pipe(lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error already printed

@@ -41,6 +41,7 @@ from ground.params_client import ParamClient
 from ground.profile import Profile
 from ground.runlog import RunCatalog, RunLogError, TlogWriter, default_catalog_path
 from ground.statustext import SEVERITY_WARNING
+from ground.vehicle_transitions import why_auto_ended
 
 CONTROLLERS = {"fai-hsmc": 0, "ahsmc": 1, "hsmc": 2, "pid": 3}
 CONTROLLER_NAMES = {v: k for k, v in CONTROLLERS.items()}
@@ -131,10 +132,13 @@ def raise_stream_rates(link: Link) -> dict[str, float]:
     return rates
 
 
-def _wait_mission(link: Link, duration_s: float, abort: threading.Event | None = None) -> str:
-    """Until the vehicle leaves AUTO (or disarms) or ``duration_s`` + margin of vehicle time
-    passed since AUTO began; progress on stderr. Returns why it stopped waiting (RunAbortedError
-    once ``abort`` is set)."""
+def _wait_mission(link: Link, duration_s: float, abort: threading.Event | None = None,
+                  text_mark: int | None = None) -> str:
+    """Until the vehicle leaves AUTO (or disarms: its heartbeat, or its own ``Mode AUTO->...``
+    / ``Disarmed: ...`` text after ``text_mark``, which also catches an AUTO that ended before
+    a heartbeat showed it) or ``duration_s`` + margin of vehicle time passed since AUTO began;
+    progress on stderr. Returns why it stopped waiting (RunAbortedError once ``abort`` is
+    set)."""
     start_boot_s: float | None = None
     wall_deadline = time.monotonic() + 3.0 * duration_s + 30.0  # a frozen vehicle clock
     next_note = 0.0
@@ -149,7 +153,11 @@ def _wait_mission(link: Link, duration_s: float, abort: threading.Event | None =
         if msg is None or not link.from_vehicle(msg):
             continue
         mtype = msg.get_type()
-        if mtype == "HEARTBEAT":
+        if mtype == "STATUSTEXT" and text_mark is not None:
+            ended = why_auto_ended(link.texts.since(text_mark, sysid=msg.get_srcSystem()))
+            if ended is not None:
+                return f"the vehicle: {ended.text}"
+        elif mtype == "HEARTBEAT":
             auto = int(msg.custom_mode) == AUTO_MODE and _is_armed(msg)
             if auto:
                 seen_auto = True
@@ -195,18 +203,20 @@ class _Plan:
     analyse: Callable[[Path, str, int, dict[str, Any]], dict[str, Any]]  # tlog, ctl, sysid, extra
 
 
-def _experiment_plan(experiment: int) -> _Plan:
+def _experiment_plan(experiment: int, course: str) -> _Plan:
     from ground.analysis.metrics import EXPERIMENTS
-    from ground.analysis.telemetry import telemetry_indicators
+    from ground.analysis.telemetry import COURSE_FEATURES, telemetry_indicators
 
     exp = EXPERIMENTS[experiment]
 
     def analyse(tlog: Path, controller: str, sysid: int, extra: dict[str, Any]) -> dict[str, Any]:
-        return telemetry_indicators(tlog, exp, controller=controller, sysid=sysid, extra=extra)
+        return telemetry_indicators(tlog, exp, controller=controller, sysid=sysid,
+                                    features=COURSE_FEATURES[course],
+                                    extra={"course": course, **extra})
 
     return _Plan(f"experiment {experiment} ({exp.speed_mps:g} m/s for {exp.duration_s:g} s)",
                  "experiment", mission_items(exp.speed_mps, exp.duration_s), exp.duration_s,
-                 {"experiment": experiment, "speed_mps": exp.speed_mps,
+                 {"experiment": experiment, "speed_mps": exp.speed_mps, "course": course,
                   "duration_s": exp.duration_s,
                   "mission": [{"speed_mps": exp.speed_mps, "duration_s": exp.duration_s}]},
                  analyse)
@@ -225,7 +235,7 @@ def _profile_plan(profile: Profile) -> _Plan:
 
 
 def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, controller: str | None,
-                *, profile: Profile | None = None,
+                *, profile: Profile | None = None, course: str = "paper",
                 extra_parameters: dict[str, Any] | None = None,
                 param_values: Mapping[str, float] | None = None,
                 abort: threading.Event | None = None) -> dict[str, Any]:
@@ -238,7 +248,7 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
     if (profile is None) == (experiment is None):
         raise InputError("give exactly one of an experiment (--exp) or a profile (--profile)")
     plan = _profile_plan(profile) if profile is not None else _experiment_plan(int(
-        experiment or 0))
+        experiment or 0), course)
     params = ParamClient(link)
     for param, value in (param_values or {}).items():
         params.set(param, float(value))
@@ -277,7 +287,7 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
         _arm_when_ready(link)
         commands.set_mode(link, commands.ModeRequest(name="AUTO"))
         say("armed, AUTO: running")
-        why = _wait_mission(link, plan.wait_s, abort)
+        why = _wait_mission(link, plan.wait_s, abort, text_mark)
         say(f"mission over ({why}): HOLD, disarm")
         commands.set_mode(link, commands.ModeRequest(name="HOLD"))
         if _is_armed(link.last_heartbeat()):
@@ -288,16 +298,22 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
         try:
             report = plan.analyse(run.tlog, name, v.sysid, {
                 "run_id": run.id, "tlog": str(run.tlog), "stream_rates_hz": rates})
-        except TelemetryError as exc:
-            raise StageError(f"indicators from {run.tlog}: {exc}") from exc
+        except TelemetryError as exc:  # e.g. AUTO ended before a heartbeat showed it
+            ended = why_auto_ended(link.texts.since(text_mark, sysid=v.sysid))
+            cause = "" if ended is None else f" (the vehicle: {ended.text})"
+            raise StageError(f"indicators from {run.tlog}: {exc}{cause}") from exc
         texts = [t.text for t in link.texts.since(text_mark, sysid=v.sysid,
                                                   max_severity=SEVERITY_WARNING)]
         report["vehicle_warnings"] = texts
+        ended = why_auto_ended(link.texts.since(text_mark, sysid=v.sysid))
+        report["auto_ended"] = None if ended is None else ended.as_dict()
+        if ended is not None:
+            say(f"the vehicle: {ended.text}")
         complete = bool(report.get("telemetry", {}).get("complete", True))
         if not complete:
             left = report.get("telemetry", {}).get("left_auto_s")
-            cause = next((t for t in reversed(texts) if "failsafe" in t.lower()),
-                         texts[-1] if texts else "no reason given")
+            cause = ended.text if ended is not None else (
+                "the vehicle stated no cause" + (f"; last warning: {texts[-1]}" if texts else ""))
             report["ended_early"] = (f"the vehicle ended the {plan.word} at t = "
                                      f"{left if left is None else round(left, 2)} s: {cause}")
         outcome = "complete" if complete else "failed"
@@ -339,6 +355,8 @@ def format_report(report: dict[str, Any]) -> str:
         from ground.analysis.truth import format_truth_notes
 
         table += "\n" + format_truth_notes(report)
+    if isinstance(report.get("auto_ended"), dict):  # the vehicle's stated cause
+        table += f"\nthe vehicle: {report['auto_ended']['text']}"
     return table
 
 
@@ -362,7 +380,8 @@ def run_handler(args: argparse.Namespace) -> int:
         link = Link.connect(link_options(args))
         try:
             report = execute_run(link, catalog, args.exp, args.controller,
-                                 profile=getattr(args, "profile", None))
+                                 profile=getattr(args, "profile", None),
+                                 course=getattr(args, "course", "paper"))
         finally:
             link.close()
     print_report(args, report)

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ground.errors import GcsError, InputError
-from ground.run_traces import run_experiment, run_profile, run_tlog
+from ground.run_traces import run_experiment, run_features, run_profile, run_tlog
 from ground.runlog import Run, RunCatalog, RunLogError
 
 
@@ -43,7 +43,8 @@ def run_report(run: Run) -> dict[str, Any]:
                                         sysid=run.vehicle_sysid)
         else:
             report = telemetry_indicators(run_tlog(run), run_experiment(run),
-                                          controller=run.controller, sysid=run.vehicle_sysid)
+                                          controller=run.controller, sysid=run.vehicle_sysid,
+                                          features=run_features(run))
     except TelemetryError as exc:
         raise GcsError(f"run {run.id}: no indicators from its tlog: {exc}") from exc
     report["run_id"], report["tlog"] = run.id, str(run.tlog)

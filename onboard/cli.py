@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from importlib.metadata import version
 from typing import NoReturn
 
+from onboard.closed_pipe import run_quietly_on_closed_pipe
 from onboard.devices import DeviceConfig
 from onboard.errors import ConfigError, SpherePilotError
 
@@ -87,6 +88,9 @@ def _probe(args: argparse.Namespace) -> int:
         print(json.dumps(report, allow_nan=False))
     else:
         print(format_report(report))
+    if report["missing"]:
+        print(f"{PROG} probe: not found: {', '.join(report['missing'])}", file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_OK
 
 
@@ -159,6 +163,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``spherepilot-onboard`` with ``argv`` (default: sys.argv); return the exit status."""
+    return run_quietly_on_closed_pipe(lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error already printed

@@ -14,6 +14,7 @@ from collections.abc import Iterator, Sequence
 from importlib.metadata import version
 from typing import cast
 
+from onboard.closed_pipe import run_quietly_on_closed_pipe
 from sim_bridge.serve import add_serve_parser
 from sim_bridge.study_cli import add_study_parsers
 from sim_bridge.tuning.cli import add_tune_parser
@@ -97,6 +98,7 @@ def _experiment(args: argparse.Namespace) -> int:
     run = run_experiment(controller, setup)
     report = dict(run.report)
     report["preset"] = args.gains or preset
+    report["variant"] = settings  # what --gains, --fractional and --set changed from the preset
     report["seed"] = args.seed
     if args.plot:
         arrivals = cast(dict[str, float | None], run.report.get("feature_reached_s", {}))
@@ -156,6 +158,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The program with ``argv`` (default: sys.argv); return the exit status."""
+    return run_quietly_on_closed_pipe(lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if getattr(args, "rate_hz", 500.0) <= 0:

@@ -50,7 +50,7 @@ def controller_params() -> list[Param]:
     check_coverage()
     out = [
         Param(CTL_TYPE, 0, 0, len(CTL_TYPES) - 1, "", "controller: " + enum_doc(CTL_TYPES),
-              integer=True),
+              integer=True, structural=True),
     ]
     for controller in CTL_TYPES:
         out.extend(declared_params(controller))

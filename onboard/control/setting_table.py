@@ -254,10 +254,11 @@ def declared_params(controller: str) -> list[Param]:
             valid = [i for i, c in enumerate(e.choices) if c is not None]
             out.append(Param(prefix + e.suffix, defaults[prefix + e.suffix], min(valid),
                              max(valid), "", f"{e.doc}: {enum_doc(e.choices, e.labels)}",
-                             integer=True))
+                             integer=True, structural=True))  # swap the law: not while armed
         for o in FAI_OPTIONS:
             out.append(Param(prefix + o.suffix, defaults[prefix + o.suffix], o.min, o.max,
-                             o.units, f"{o.doc} (FAI_FRAC = {o.method})", integer=o.integer))
+                             o.units, f"{o.doc} (FAI_FRAC = {o.method})", integer=o.integer,
+                             structural=True))
     return out
 
 
