@@ -51,14 +51,15 @@ bench: $(STAMP)
 
 # Hostile inputs against the real parts (bench/fuzz): MAVLink datagrams, CAN frames, Xbus and
 # NMEA bytes, configuration and gains files; counts, crashes and max |torque| per target
-# (~4 min on 2 loaded cores). make test keeps the short property-based tests/unit/fuzz.
+# (1 min 45 s measured at a load of 5-10 on 2 cores). make test keeps the short property-based tests/unit/fuzz.
 FUZZ_BUDGET ?= 200000
 fuzz: $(STAMP)
 	$(BIN)/python -m bench.fuzz --budget $(FUZZ_BUDGET)
 
 # The three paper experiments x four controllers through the whole stack on the wall clock
 # (serve --realtime + onboard run + gcs run, truth log), then again beside a CPU hog of one
-# core (~15 min; bench/realtime_check.py, reports in bench/realtime-*.json).
+# core (12 min measured: 6.0 quiet + 6.1 beside the hog; bench/realtime_check.py, reports in
+# bench/realtime-*.json).
 realtime-check: $(STAMP)
 	$(BIN)/python -m bench.realtime_check --json bench/realtime-quiet.json; q=$$?; \
 	$(BIN)/python -m bench.realtime_check --hog --json bench/realtime-hog.json; h=$$?; \

@@ -35,6 +35,7 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
+from . import measurements as bounds
 from .contact import ContactMonitor
 from .delay import StateHistory
 from .estimate import (
@@ -53,7 +54,7 @@ from .estimate import (
 )
 from .gating import InnovationMonitor
 from .lockout import RejectionTimer
-from .measurements import Measurement, make_inv_small, measurement_models, valid
+from .measurements import Measurement, make_inv_small, measurement_models, valid, within
 from .params import EstimatorParams
 from .process import ProcessModel
 from .resets import RtkSupervisor
@@ -85,6 +86,8 @@ class PlanarEstimator:
             p.diverged_sigma_xd_m_s**2, p.diverged_sigma_phi_rad**2, p.ready_sigma_x_m**2,
             p.ready_sigma_xd_m_s**2, p.ready_sigma_phi_rad**2, p.ready_sigma_d_m_s2**2,
         )  # fmt: skip
+        self.state_resets = 0
+        """Times the state blew up (corrupt inputs) and the filter started again; never cleared."""
         self.position_shift_m = 0.0
         """Sum of the position resets' jumps of ``x`` (m), never cleared: a change between two
         ticks is a reset the modes' references must follow (ArduPilot's EKF reset handling)."""
@@ -172,12 +175,18 @@ class PlanarEstimator:
         xs, xdot = self._xs, self._xdot
         F, FT, Q, FP, dot = proc.F, proc.FT, proc.Q, self._fp, np.dot
         P = kf.P
-        for _ in range(n):
-            xs, xdot = proc.step(xs, torque_nm, h, accel)
+        try:
+            for _ in range(n):
+                xs, xdot = proc.step(xs, torque_nm, h, accel)
             # P = F P F' + Q, as filterpy's predict computes it (same products in the same
             # order: bit-identical) without its per-call checks, the discarded F x and copies
-            P = dot(dot(F, P, out=FP), FT)
-            P += Q
+                P = dot(dot(F, P, out=FP), FT)
+                P += Q
+        except (OverflowError, ValueError):  # math on a blown-up state: sin(inf), huge**2
+            xs = [math.inf] * STATE_DIM
+        if not all(within(v, bounds.STATE_MAX_ABS) for v in xs):
+            self._blowup(t_s)
+            return
         x = self._x_col
         x[:, 0] = xs  # the mean is the model's
         kf.x = kf.x_prior = x
@@ -186,6 +195,15 @@ class PlanarEstimator:
         self._predicts += 1
         if self._predicts % _SYMMETRISE_EVERY == 0:
             kf.P = 0.5 * (kf.P + kf.P.T)
+
+    def _blowup(self, t_s: float) -> None:
+        """A state no robot has (non-finite or beyond ``STATE_MAX_ABS``): start again from the
+        next samples (not ready, so the vehicle's failsafes act), counted in ``state_resets``."""
+        self.state_resets += 1
+        shift = self.position_shift_m
+        self.reset()
+        self.position_shift_m = shift
+        self._t = t_s
 
     # --- measurements ------------------------------------------------------------------------
     def update_encoder(
@@ -197,7 +215,8 @@ class PlanarEstimator:
         mon = self._mon["encoder"]
         t_m, angle = float(measured_at_s), float(angle_rad)
         rate = None if rate_rad_s is None else float(rate_rad_s)
-        if not (math.isfinite(t_m) and valid(angle) and (rate is None or valid(rate))):
+        if not (math.isfinite(t_m) and valid(angle)
+                and (rate is None or within(rate, bounds.ENCODER_RATE_MAX_RAD_S))):
             mon.invalid += 1
             return Fusion.INVALID
         if not self._initialised:
@@ -242,12 +261,14 @@ class PlanarEstimator:
         mon = self._mon["imu"]
         t_m, pitch = float(measured_at_s), float(pitch_rad)
         rate = None if rate_rad_s is None else float(rate_rad_s)
-        if not (math.isfinite(t_m) and valid(pitch) and (rate is None or valid(rate))):
+        if not (math.isfinite(t_m) and within(pitch, bounds.PITCH_MAX_RAD)
+                and (rate is None or within(rate, bounds.RATE_MAX_RAD_S))):
             mon.invalid += 1
             return Fusion.INVALID
-        if specific_force_m_s2 is not None:
+        acc_max = bounds.ACCEL_MAX_M_S2
+        if specific_force_m_s2 is not None and within(float(specific_force_m_s2), acc_max):
             self._contact.observe(t_m, float(specific_force_m_s2))
-        if forward_accel_m_s2 is not None and valid(float(forward_accel_m_s2)):
+        if forward_accel_m_s2 is not None and within(float(forward_accel_m_s2), acc_max):
             self._accel = (t_m, float(forward_accel_m_s2))
         if not self._initialised:
             self._pending_imu = (t_m, pitch, rate)

@@ -9,6 +9,7 @@ With ``s = [x, xd, phi, phid, d, b, c]``, mounting sign ``s_e`` and shell radius
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -22,6 +23,17 @@ Rows = tuple[tuple[tuple[int, float], ...], ...]
 
 MAX_ABS_INPUT = 1.0e9
 """Measurement values beyond this magnitude (m, rad, m/s, rad/s) are refused as implausible."""
+PITCH_MAX_RAD = math.pi
+"""An IMU pitch beyond this is no angle the sensor reports."""
+RATE_MAX_RAD_S = 35.0
+"""The widest MTi gyroscope range, 2000 deg/s: an IMU rate beyond it is corrupt (a reset from
+one would put a pendulum rate of any size into the state)."""
+ACCEL_MAX_M_S2 = 200.0
+"""The MTi accelerometer's range, 20 g (D1's lip gives 60-70 m/s^2)."""
+ENCODER_RATE_MAX_RAD_S = 2000.0
+"""Beyond any motor speed (19,000 rpm; 8 m/s is 40 rad/s of the shell)."""
+STATE_MAX_ABS = 1.0e6
+"""A state component beyond this (m, m/s, rad, rad/s...) is a blown-up filter, not a robot."""
 
 
 def valid(*values: float) -> bool:
@@ -102,3 +114,8 @@ def measurement_models(p: EstimatorParams) -> dict[str, Measurement]:
         "rtk": _measurement((((IX, 1.0),),), None),
         "rtk_speed": _measurement((((IXD, 1.0),),), (p.rtk_speed_sigma_m_s**2,)),
     }
+
+
+def within(value: float, limit: float) -> bool:
+    """Finite and ``|value| <= limit`` (False for NaN)."""
+    return -limit <= value <= limit
