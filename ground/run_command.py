@@ -101,7 +101,9 @@ def _is_armed(hb: Message | None) -> bool:
 
 
 def _arm_when_ready(link: Link) -> int:
-    """Arm, retrying while the vehicle says its estimator is not ready; returns attempts."""
+    """Arm, retrying while the vehicle's pre-arm checks fail (an estimator not ready yet, a
+    drive whose heartbeat a loaded start-up delayed), up to ``ARM_READY_TIMEOUT_S``; any other
+    refusal at once. Returns the attempts."""
     deadline = time.monotonic() + ARM_READY_TIMEOUT_S
     tries = 0
     while True:
@@ -110,7 +112,8 @@ def _arm_when_ready(link: Link) -> int:
         if reply.accepted:
             return tries
         reason = reply.reason
-        if "not ready" not in reason.lower() or time.monotonic() >= deadline:
+        prearm = reason.startswith("PreArm:") or "not ready" in reason.lower()
+        if not prearm or time.monotonic() >= deadline:
             raise RefusedError(f"arm refused after {tries} tries: {reason}")
         if tries == 1:
             say(f"waiting for the vehicle to be ready to arm ({reason})")

@@ -68,7 +68,7 @@ RTK_BAUD = 115_200
 MAX_LAG_S = 0.1
 REALTIME_MAX_LAG_S = 0.5
 INPUT_POLL_STEPS = 20  # read what readers wrote to the ptys every this many steps
-SERIAL_DELIVERY_TIMEOUT_S = 0.15  # lockstep: longest wait for a step's serial bytes to be readable
+SERIAL_DELIVERY_TIMEOUT_S = 0.1  # lockstep: longest wait for a step's serial bytes to be readable
 # (below the client's 0.25 s "frames lost" wait: a starved kernel worker delays data, not time)
 Clock = Literal["lockstep", "realtime"]
 
@@ -366,8 +366,9 @@ class Bridge:
         for epoch in out.rtk:
             self.rtk_port.write_message(epoch)
         if lockstep:  # the period's bytes readable before its encoder frames: the step's data
-            self.imu_port.await_readable(SERIAL_DELIVERY_TIMEOUT_S)
-            self.rtk_port.await_readable(SERIAL_DELIVERY_TIMEOUT_S)
+            deadline = time.monotonic() + SERIAL_DELIVERY_TIMEOUT_S
+            self.imu_port.await_readable(deadline)
+            self.rtk_port.await_readable(deadline)
         self._send(out.frames)
         if self.sim.step_index % INPUT_POLL_STEPS == 0:
             self._poll_ptys()

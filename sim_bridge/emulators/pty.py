@@ -133,8 +133,9 @@ class PtyPort:
         """Remember what is readable and written now, for :meth:`await_readable`."""
         self._mark = (self.readable_bytes(), self.stats.written_bytes)
 
-    def await_readable(self, timeout_s: float) -> bool:
-        """Wait (at most ``timeout_s``) until the bytes written since :meth:`mark` can be read:
+    def await_readable(self, deadline_s: float) -> bool:
+        """Wait (until ``deadline_s``, ``time.monotonic``) until the bytes written since
+        :meth:`mark` can be read:
         readable bytes grown by as many, or to the line discipline's capacity (a reader that far
         behind is served in order anyway), or shrunk (a reader took some: it is awake). For a
         reader that does not read while it waits, as a lockstep client waits for its step."""
@@ -143,12 +144,11 @@ class PtyPort:
         if written <= 0:
             return True
         target = min(readable_at_mark + written, LDISC_CAPACITY_BYTES)
-        deadline = time.monotonic() + timeout_s
         while True:
             readable = self.readable_bytes()
             if readable >= target or readable < readable_at_mark:
                 return True
-            left = deadline - time.monotonic()
+            left = deadline_s - time.monotonic()
             if left <= 0.0:
                 self.stats.late_deliveries += 1
                 return False

@@ -49,7 +49,9 @@ def test_given_the_mavsdk_example_then_it_flies_the_whole_story(client_stack: An
     truth = read_splog(stack.truth_path).columns
     assert truth["xd_m_s"].max() == pytest.approx(1.5 * SPEED_M_S, abs=0.3)  # set_current_speed
     assert truth["x_m"][-1] - truth["x_m"][0] > 1.5 * SPEED_M_S * 2.0  # it really drove
-    assert abs(truth["xd_m_s"][-1]) < 0.1  # and stopped
+    # and stopped: the script disarms once telemetry reads under 0.1 m/s; the truth adds the
+    # estimate's error and what the shell coasts after the disarm (0.146 m/s seen under load)
+    assert abs(truth["xd_m_s"][-1]) < 0.2
     assert "FAI_K1" in stack.params_path.read_text()
 
 

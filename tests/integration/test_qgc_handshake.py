@@ -148,10 +148,16 @@ class QgcLikeGcs:
         self.sock.sendto(beat.pack(self.mav), self.peer)
 
     def command(self, command: int, *params: float, timeout_s: float = 10.0) -> Any:
-        """COMMAND_LONG to 1/1 (unset parameters 0, as QGroundControl sends); its ACK."""
+        """COMMAND_LONG to 1/1 (unset parameters 0, as QGroundControl sends); its ACK. Resent
+        with ``confirmation`` counting up when no ACK comes, three tries as QGC's
+        MavCommandQueue does (a UDP datagram can be lost)."""
         values = [*params, *([0.0] * (7 - len(params)))]
-        self.send(dialect.MAVLink_command_long_message(1, 1, command, 0, *values))
-        return self.wait("COMMAND_ACK", timeout_s, lambda m: m.command == command)
+        for confirmation in range(3):
+            self.send(dialect.MAVLink_command_long_message(1, 1, command, confirmation, *values))
+            ack = self.wait("COMMAND_ACK", timeout_s / 3, lambda m: m.command == command)
+            if ack is not None:
+                return ack
+        return None
 
     def request_message(self, msg_id: int, *params: float) -> Any:
         return self.command(dialect.MAV_CMD_REQUEST_MESSAGE, float(msg_id), *params)

@@ -107,8 +107,10 @@ def test_given_a_separate_hub_then_serve_joins_it_and_gcs_run_flies_exp_1(
         [sys.executable, "-m", "onboard", "probe", "--sim-endpoints",
          str(tmp_path / "endpoints.json"), "--seconds", "0.5", "--json"],
         capture_output=True, text=True, env=tools.env(), timeout=60, check=False)
-    assert probe.returncode == 0, probe.stderr
-    found = json.loads(probe.stdout)["can"]
+    # a lockstep simulator streams nothing to a probe: the serial devices are missing (exit 1)
+    report = json.loads(probe.stdout)
+    assert probe.returncode == 1 and report["missing"] == ["imu", "rtk"], probe.stderr
+    found = report["can"]
     assert found["interface"] == "spherepilot_vcan" and found["state"] == "active"
     assert found["channel_info"] == f"spherepilot_vcan {vcan_hub}"
 

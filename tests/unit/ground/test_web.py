@@ -191,13 +191,17 @@ def test_given_a_flying_run_then_stop_aborts_it_in_the_catalog(web: Callable[...
 
 def test_given_bad_input_then_400_and_nothing_sent(web: Callable[..., Any]) -> None:
     client, vehicle, _session = web()
-    before = len(vehicle.of_type("COMMAND_LONG"))
+
+    def commands() -> list[int]:  # but the session's own stream-rate requests (511, 512)
+        return [m.command for m in vehicle.of_type("COMMAND_LONG") if m.command not in (511, 512)]
+
+    before = commands()
     assert client.post("/api/speed", json={"speed_m_s": "fast"}).status_code == 400
     assert client.post("/api/mode", json={"mode": "LOITERX"}).status_code == 400
     assert client.post("/api/run", json={"experiment": 7}).status_code == 400
     assert client.post("/api/run", json={"profile_toml": "segment = 3"}).status_code == 400
     assert client.get("/api/arm").status_code == 405  # state changes are POSTs only
-    assert len(vehicle.of_type("COMMAND_LONG")) == before
+    assert commands() == before
 
 
 def test_given_the_page_then_it_carries_the_csrf_token_and_the_vendored_chart_library(

@@ -106,7 +106,7 @@ def test_given_a_step_of_writes_then_await_readable_returns_once_a_reader_can_re
             port.mark()
             message = bytes([step]) * 88
             port.write_message(message)
-            assert port.await_readable(1.0)
+            assert port.await_readable(time.monotonic() + 1.0)
             # then the step's bytes are readable now, without waiting for the kernel's worker
             assert os.read(fd, 65536) == message
         assert port.stats.late_deliveries == 0
@@ -119,10 +119,10 @@ def test_given_nobody_reads_then_await_readable_does_not_wait_once_the_queue_is_
     for _ in range(200):  # 20 kB: the line discipline is full, the rest waits in the kernel
         port.mark()
         port.write_message(b"N" * 100)
-        port.await_readable(0.5)
+        port.await_readable(time.monotonic() + 0.5)
     began = time.monotonic()
     port.mark()
     port.write_message(b"N" * 100)
-    assert port.await_readable(0.5)
+    assert port.await_readable(time.monotonic() + 0.5)
     assert time.monotonic() - began < 0.25
     assert port.readable_bytes() == 4095
