@@ -212,3 +212,26 @@ def sim() -> Sim:
 def nominal(sim: Sim) -> Run:
     """The default replay: all sensors, seed 1."""
     return sim.replay()
+
+
+def feed_at_rest(est: PlanarEstimator, t_from_s: float, t_to_s: float,
+                 until_ready: bool = False) -> float:
+    """A robot at rest from ``t_from_s`` to ``t_to_s`` (or until ``ready``): encoder and IMU
+    every 2 ms, RTK at 20 Hz, all agreeing; returns the time reached."""
+    t = t_from_s
+    while t < t_to_s and not (until_ready and est.health().ready):
+        est.predict(t, 0.0)
+        est.update_encoder(t, 0.0, 0.0)
+        est.update_imu(t, 0.0, 0.0, 9.81, 0.0)
+        if abs(t / 0.05 - round(t / 0.05)) < 1e-6:
+            est.update_rtk(t, 0.0, 0.0, 0.01)
+        t = round(t + DT_S, 6)
+    return t
+
+
+def settled_estimator() -> PlanarEstimator:
+    """An estimator after 1 s at rest (:func:`feed_at_rest`), ready."""
+    est = PlanarEstimator(EstimatorParams())
+    feed_at_rest(est, 0.0, 1.0)
+    assert est.health().ready
+    return est

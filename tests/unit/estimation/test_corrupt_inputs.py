@@ -8,22 +8,10 @@ import math
 
 import pytest
 
-from onboard.estimation import EstimatorParams, Fusion, PlanarEstimator
+from onboard.estimation import Fusion
 from onboard.estimation.measurements import RATE_MAX_RAD_S
 
-
-def _settled() -> PlanarEstimator:
-    est = PlanarEstimator(EstimatorParams())
-    t = 0.0
-    while t < 1.0:
-        est.predict(t, 0.0)
-        est.update_encoder(t, 0.0, 0.0)
-        est.update_imu(t, 0.0, 0.0, 9.81, 0.0)
-        if abs(t / 0.05 - round(t / 0.05)) < 1e-6:
-            est.update_rtk(t, 0.0, 0.0, 0.01)
-        t = round(t + 0.002, 6)
-    assert est.health().ready
-    return est
+from .conftest import feed_at_rest, settled_estimator
 
 
 @pytest.mark.parametrize(("pitch", "rate"), [
@@ -31,7 +19,7 @@ def _settled() -> PlanarEstimator:
 ])
 def test_an_imu_value_beyond_the_sensors_range_is_invalid_and_never_reset_into_the_state(
         pitch: float, rate: float) -> None:
-    est = _settled()
+    est = settled_estimator()
     t = 1.0
     while t < 1.3:  # far longer than imu_reset_s: a corrupt stream must not reset phi, phid
         est.predict(t, 0.0)
@@ -44,17 +32,10 @@ def test_an_imu_value_beyond_the_sensors_range_is_invalid_and_never_reset_into_t
 
 
 def test_a_blown_up_state_starts_again_without_raising() -> None:
-    est = _settled()
+    est = settled_estimator()
     est._xs[3] = 1.0e200  # noqa: SLF001 - what no input may do any more, forced
     est.predict(1.002, 0.0)  # phid**2 overflows in the model: caught, not raised
     assert est.state_resets == 1
     assert not est.health().ready
-    t = 1.004
-    while t < 2.5 and not est.health().ready:  # then it initialises again from the sensors
-        est.predict(t, 0.0)
-        est.update_encoder(t, 0.0, 0.0)
-        est.update_imu(t, 0.0, 0.0, 9.81, 0.0)
-        if abs(t / 0.05 - round(t / 0.05)) < 1e-6:
-            est.update_rtk(t, 0.0, 0.0, 0.01)
-        t = round(t + 0.002, 6)
+    feed_at_rest(est, 1.004, 2.5, until_ready=True)  # then it initialises again from the sensors
     assert est.health().ready and math.isfinite(est.estimate().phid_rad_s)

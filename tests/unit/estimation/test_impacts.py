@@ -10,8 +10,10 @@ import pytest
 
 from onboard.control.gains_file import load_gains_file
 from onboard.control.registry import make_controller
-from onboard.estimation import EstimatorParams, Fusion, PlanarEstimator
+from onboard.estimation import Fusion
 from sim_bridge.desk import DeskSetup, run_experiment
+
+from .conftest import settled_estimator
 
 PHI_P99_MAX_RAD = math.radians(3.0)
 XD_P99_MAX_M_S = 0.2
@@ -37,23 +39,8 @@ def test_the_course_keeps_the_robot_and_the_estimate_on_the_truth(
     assert ages["rtk"] <= RTK_UNACCEPTED_MAX_S
 
 
-def _settled_estimator() -> PlanarEstimator:
-    """At rest for 1 s: encoder and IMU every 2 ms, RTK at 20 Hz, all agreeing."""
-    est = PlanarEstimator(EstimatorParams())
-    t = 0.0
-    while t < 1.0:
-        est.predict(t, 0.0)
-        est.update_encoder(t, 0.0, 0.0)
-        est.update_imu(t, 0.0, 0.0, 9.81, 0.0)
-        if abs(t / 0.05 - round(t / 0.05)) < 1e-6:
-            est.update_rtk(t, 0.0, 0.0, 0.01)
-        t = round(t + 0.002, 6)
-    assert est.health().ready
-    return est
-
-
 def test_an_imu_the_filter_disbelieves_resets_the_pendulum_state_within_imu_reset_s() -> None:
-    est = _settled_estimator()
+    est = settled_estimator()
     p = est.params
     step_rad = math.radians(30.0)  # what an impact does to phi faster than the model can say
     t, results = 1.0, []
@@ -78,7 +65,7 @@ def test_an_imu_the_filter_disbelieves_resets_the_pendulum_state_within_imu_rese
 
 
 def test_a_stale_imu_sample_resets_nothing() -> None:
-    est = _settled_estimator()
+    est = settled_estimator()
     t = 1.0
     for _ in range(100):  # 0.2 s of samples 0.2 s old: rejected, never a reset to the past
         est.predict(t, 0.0)
@@ -89,7 +76,7 @@ def test_a_stale_imu_sample_resets_nothing() -> None:
 
 
 def test_a_specific_force_far_from_g_declares_the_contact_disturbed() -> None:
-    est = _settled_estimator()
+    est = settled_estimator()
     p = est.params
     est.predict(1.0, 0.0)
     est.update_imu(1.0, 0.0, 0.0, 60.0, 0.0)  # an impact
