@@ -178,8 +178,8 @@ class PlanarEstimator:
         try:
             for _ in range(n):
                 xs, xdot = proc.step(xs, torque_nm, h, accel)
-            # P = F P F' + Q, as filterpy's predict computes it (same products in the same
-            # order: bit-identical) without its per-call checks, the discarded F x and copies
+                # P = F P F' + Q, as filterpy's predict computes it (same products in the same
+                # order: bit-identical) without its per-call checks, the discarded F x and copies
                 P = dot(dot(F, P, out=FP), FT)
                 P += Q
         except (OverflowError, ValueError):  # math on a blown-up state: sin(inf), huge**2

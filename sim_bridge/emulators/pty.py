@@ -134,11 +134,11 @@ class PtyPort:
         self._mark = (self.readable_bytes(), self.stats.written_bytes)
 
     def await_readable(self, deadline_s: float) -> bool:
-        """Wait (until ``deadline_s``, ``time.monotonic``) until the bytes written since
-        :meth:`mark` can be read:
-        readable bytes grown by as many, or to the line discipline's capacity (a reader that far
-        behind is served in order anyway), or shrunk (a reader took some: it is awake). For a
-        reader that does not read while it waits, as a lockstep client waits for its step."""
+        """Wait until ``deadline_s`` (``time.monotonic``) for the bytes written since
+        :meth:`mark` to be readable: readable bytes grown by as many, or to the line
+        discipline's capacity (a reader that far behind is served in order anyway), or shrunk
+        (a reader took some: it is awake). For a reader that does not read while it waits, as a
+        lockstep client waits for its step; False (counted) at the deadline."""
         readable_at_mark, written_at_mark = self._mark
         written = self.stats.written_bytes - written_at_mark
         if written <= 0:
