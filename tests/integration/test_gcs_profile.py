@@ -6,6 +6,7 @@ vehicle in HOLD, disarmed."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -46,10 +47,14 @@ class Robot:
         return self.stderr_path.read_text(errors="replace")[-2000:]
 
 
-@pytest.fixture
-def robot(serve: Callable[..., Any], tools: Any, tmp_path: Path) -> Iterator[Robot]:
+@contextlib.contextmanager
+def robot_stack(serve: Callable[..., Any], tools: Any, tmp_path: Path, speedup: str,
+                serve_timeout_s: float = 15.0) -> Iterator[Robot]:
+    """``serve --lockstep --speedup SPEEDUP`` (flat course) and ``onboard run`` as processes,
+    cleaned up."""
     endpoints = tmp_path / "endpoints.json"
-    serve("--lockstep", "--speedup", "10", "--course", "flat", "--endpoints", str(endpoints))
+    serve("--lockstep", "--speedup", speedup, "--course", "flat", "--endpoints", str(endpoints),
+          timeout_s=serve_timeout_s)
     from ground.demo_command import free_udp_port
 
     port = free_udp_port()
@@ -71,6 +76,12 @@ def robot(serve: Callable[..., Any], tools: Any, tmp_path: Path) -> Iterator[Rob
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+@pytest.fixture
+def robot(serve: Callable[..., Any], tools: Any, tmp_path: Path) -> Iterator[Robot]:
+    with robot_stack(serve, tools, tmp_path, "10") as stack:
+        yield stack
 
 
 def test_given_a_two_segment_profile_then_run_reports_per_segment_logs_and_ends_disarmed(

@@ -6,15 +6,13 @@ end reports ``Mode AUTO->HOLD: mission complete``; a failsafe (the pendulum over
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.integration.test_gcs_profile import Robot
+from tests.integration.test_gcs_profile import Robot, robot_stack
 
 FIRST_CONTACT_S = "60"  # the onboard service starts slowly on a loaded machine
 RUN_LIMIT_S = 400.0  # lockstep runs at a tenth of real time on a saturated machine
@@ -25,31 +23,9 @@ SPRINT = WALK + '[[segment]]\nspeed_m_s = 4.0\nduration_s = 10.0\n'
 
 @pytest.fixture
 def robot(serve: Callable[..., Any], tools: Any, tmp_path: Path) -> Iterator[Robot]:
-    """``serve --lockstep`` (flat course) and ``onboard run`` as processes, cleaned up."""
-    endpoints = tmp_path / "endpoints.json"
-    serve("--lockstep", "--speedup", "1", "--course", "flat", "--endpoints", str(endpoints),
-          timeout_s=60.0)  # a loaded machine starts it slowly
-    from ground.demo_command import free_udp_port
-
-    port = free_udp_port()
-    err = tmp_path / "onboard.stderr"
-    env = dict(tools.env(), XDG_DATA_HOME=str(tmp_path / "xdg"))  # never the user's catalog
-    with open(err, "wb") as fh:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "onboard", "run", "--sim-endpoints", str(endpoints),
-             "--mavlink", f"udpout:127.0.0.1:{port}", "--log-dir", str(tmp_path / "logs"),
-             "--params", str(tmp_path / "vehicle.parm")],
-            stdout=subprocess.DEVNULL, stderr=fh, stdin=subprocess.DEVNULL, env=env)
-    try:
-        yield Robot(port, proc, err, env, tmp_path / "runs.sqlite")
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+    """Real time (speedup 1); a loaded machine starts the simulator slowly."""
+    with robot_stack(serve, tools, tmp_path, "1", serve_timeout_s=60.0) as stack:
+        yield stack
 
 
 @pytest.mark.timeout(1000)  # two runs; the whole stack on a saturated machine
