@@ -3,8 +3,6 @@ and refuses structural parameters while armed."""
 
 from __future__ import annotations
 
-from typing import Any
-
 from onboard.mavlink.vehicle_api import ACCEPTED
 from onboard.modes import Mission, SpeedSegment
 from onboard.safety import Action, FailsafeEvent
@@ -59,24 +57,6 @@ def test_given_a_disarming_failsafe_then_the_disarm_names_the_same_reason() -> N
     assert not vehicle.armed
     reason = next(t for t in texts if t.startswith("Failsafe: ")).split(": ")[1]
     assert f"Disarmed: failsafe: {reason}" in texts
-
-
-def test_given_a_broken_controller_then_the_disarm_names_it() -> None:
-    vehicle, _, texts = make_vehicle()
-    vehicle.arm(True, force=True)
-
-    class Broken:
-        name = "broken"
-
-        def reset(self) -> None: ...
-
-        def step(self, *args: Any) -> tuple[float, dict[str, float]]:
-            raise ZeroDivisionError
-
-    vehicle.controller = Broken()  # type: ignore[assignment]
-    vehicle.failsafes.evaluate = lambda *args: None  # type: ignore[method-assign]
-    vehicle.tick(0.002)
-    assert "Disarmed: controller failed (ZeroDivisionError)" in texts
 
 
 def test_given_an_armed_vehicle_then_structural_parameters_are_refused_with_a_reason() -> None:

@@ -112,7 +112,7 @@ def test_given_a_failing_controller_then_the_vehicle_disarms_instead_of_crashing
     vehicle.failsafes.evaluate = lambda *args: None  # type: ignore[method-assign]
     vehicle.tick(0.002)
     assert not vehicle.armed
-    assert any("controller failed" in t for t in texts)
+    assert "Disarmed: controller failed (ZeroDivisionError)" in texts  # the cause, named
 
 
 @pytest.mark.parametrize("speed", [50.0, math.nan, math.inf, -9.0])
