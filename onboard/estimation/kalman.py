@@ -54,7 +54,7 @@ from .estimate import (
 )
 from .gating import InnovationMonitor
 from .lockout import RejectionTimer
-from .measurements import Measurement, make_inv_small, measurement_models, valid, within
+from .measurements import Measurement, make_inv_small, measurement_models, valid
 from .params import EstimatorParams
 from .process import ProcessModel
 from .resets import RtkSupervisor
@@ -184,7 +184,7 @@ class PlanarEstimator:
                 P += Q
         except (OverflowError, ValueError):  # math on a blown-up state: sin(inf), huge**2
             xs = [math.inf] * STATE_DIM
-        if not all(within(v, bounds.STATE_MAX_ABS) for v in xs):
+        if not valid(*xs, limit=bounds.STATE_MAX_ABS):
             self._blowup(t_s)
             return
         x = self._x_col
@@ -216,7 +216,7 @@ class PlanarEstimator:
         t_m, angle = float(measured_at_s), float(angle_rad)
         rate = None if rate_rad_s is None else float(rate_rad_s)
         if not (math.isfinite(t_m) and valid(angle)
-                and (rate is None or within(rate, bounds.ENCODER_RATE_MAX_RAD_S))):
+                and (rate is None or valid(rate, limit=bounds.ENCODER_RATE_MAX_RAD_S))):
             mon.invalid += 1
             return Fusion.INVALID
         if not self._initialised:
@@ -261,14 +261,14 @@ class PlanarEstimator:
         mon = self._mon["imu"]
         t_m, pitch = float(measured_at_s), float(pitch_rad)
         rate = None if rate_rad_s is None else float(rate_rad_s)
-        if not (math.isfinite(t_m) and within(pitch, bounds.PITCH_MAX_RAD)
-                and (rate is None or within(rate, bounds.RATE_MAX_RAD_S))):
+        if not (math.isfinite(t_m) and valid(pitch, limit=bounds.PITCH_MAX_RAD)
+                and (rate is None or valid(rate, limit=bounds.RATE_MAX_RAD_S))):
             mon.invalid += 1
             return Fusion.INVALID
         acc_max = bounds.ACCEL_MAX_M_S2
-        if specific_force_m_s2 is not None and within(float(specific_force_m_s2), acc_max):
+        if specific_force_m_s2 is not None and valid(float(specific_force_m_s2), limit=acc_max):
             self._contact.observe(t_m, float(specific_force_m_s2))
-        if forward_accel_m_s2 is not None and within(float(forward_accel_m_s2), acc_max):
+        if forward_accel_m_s2 is not None and valid(float(forward_accel_m_s2), limit=acc_max):
             self._accel = (t_m, float(forward_accel_m_s2))
         if not self._initialised:
             self._pending_imu = (t_m, pitch, rate)

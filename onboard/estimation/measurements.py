@@ -36,10 +36,10 @@ STATE_MAX_ABS = 1.0e6
 """A state component beyond this (m, m/s, rad, rad/s...) is a blown-up filter, not a robot."""
 
 
-def valid(*values: float) -> bool:
-    """All finite and plausible (``|v| <= MAX_ABS_INPUT``; False for NaN)."""
+def valid(*values: float, limit: float = MAX_ABS_INPUT) -> bool:
+    """All finite and plausible (``|v| <= limit``; False for NaN)."""
     for v in values:  # noqa: SIM110 - a loop is 3x faster than all(generator): every sample
-        if not -MAX_ABS_INPUT <= v <= MAX_ABS_INPUT:
+        if not -limit <= v <= limit:
             return False
     return True
 
@@ -115,7 +115,3 @@ def measurement_models(p: EstimatorParams) -> dict[str, Measurement]:
         "rtk_speed": _measurement((((IXD, 1.0),),), (p.rtk_speed_sigma_m_s**2,)),
     }
 
-
-def within(value: float, limit: float) -> bool:
-    """Finite and ``|value| <= limit`` (False for NaN)."""
-    return -limit <= value <= limit
