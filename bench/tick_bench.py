@@ -21,6 +21,7 @@ import struct
 import tempfile
 import time
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import can
@@ -147,7 +148,74 @@ def run(seconds: float = 10.0, rate_hz: float = 500.0, controller: str = "fai-hs
             "max": round(float(np.median(maxes)), 1), "ticks": round(seconds * rate_hz)}
 
 
-def _fly(stack: _Stack, seconds: float) -> np.ndarray:
+PROFILED_PARTS = (
+    ("estimator predict", "estimator", "predict"),
+    ("estimator update_encoder", "estimator", "update_encoder"),
+    ("estimator update_imu", "estimator", "update_imu"),
+    ("estimator update_rtk", "estimator", "update_rtk"),
+    ("estimator estimate()", "estimator", "_compute_estimate"),
+    ("drive snapshots", "drives", "snapshot"),
+    ("sensor readout (less the updates)", "readout", "read"),
+    ("vehicle health", "vehicle", "_health"),
+    ("mode update", "mode", "update"),
+    ("controller step", "controller", "step"),
+    ("torque frame (python-can send)", "drives", "set_input_torque"),
+    ("log row", "vehicle", "log_row"),
+    ("telemetry snapshot", "vehicle", "_build_telemetry"),
+)
+"""``(part, owner, attribute)`` timed by :func:`profile_parts`; the readout's time is reported
+without the estimator updates it calls."""
+
+
+def profile_parts(seconds: float = 5.0, rate_hz: float = 500.0,
+                  controller: str = "fai-hsmc") -> dict[str, dict[str, float]]:
+    """Where the tick's time goes: each part's time per tick (us; p50 over ticks and mean,
+    which counts the parts not run every tick), by wrapping the parts' bound methods with a
+    timer (~0.1 us each added). ``rest`` is the tick less the timed parts."""
+    with tempfile.TemporaryDirectory() as tmp:
+        stack = _Stack(rate_hz, controller, Path(tmp))
+        vehicle = stack.vehicle
+        owners = {"estimator": vehicle.estimator, "drives": stack.drives,
+                  "readout": vehicle._readout, "vehicle": vehicle, "mode": vehicle.guided,
+                  "controller": vehicle.controller}
+        spent = dict.fromkeys([part for part, *_ in PROFILED_PARTS], 0.0)
+        clock = time.perf_counter
+
+        def timed(part: str, fn: Any) -> Any:
+            def wrapper(*args: Any, **kwargs: Any) -> Any:
+                t0 = clock()
+                try:
+                    return fn(*args, **kwargs)
+                finally:
+                    spent[part] += clock() - t0
+            return wrapper
+
+        for part, owner, attr in PROFILED_PARTS:
+            setattr(owners[owner], attr, timed(part, getattr(owners[owner], attr)))
+        rows: list[list[float]] = []
+
+        def on_tick(elapsed_s: float) -> None:
+            updates = sum(spent[p] for p in spent if p.startswith("estimator update"))
+            row = [spent[p] for p in spent]
+            row[list(spent).index("sensor readout (less the updates)")] -= updates
+            rows.append([*row, elapsed_s - sum(row)])
+            for p in spent:
+                spent[p] = 0.0
+
+        try:
+            _fly(stack, seconds, on_tick)
+        finally:
+            stack.close()
+    table = np.array(rows[-round(seconds * rate_hz):]) * 1e6
+    names = [*spent, "rest (vehicle bookkeeping, failsafes, modes' checks)", "whole tick"]
+    table = np.column_stack([table, table.sum(axis=1)])
+    return {name: {"p50": round(float(np.percentile(table[:, i], 50)), 1),
+                   "mean": round(float(table[:, i].mean()), 1)}
+            for i, name in enumerate(names)}
+
+
+def _fly(stack: _Stack, seconds: float,
+         on_tick: Callable[[float], None] | None = None) -> np.ndarray:
     vehicle = stack.vehicle
     k = 0
 
@@ -158,6 +226,8 @@ def _fly(stack: _Stack, seconds: float) -> np.ndarray:
         start = time.perf_counter()
         vehicle.tick(t_s)
         stack.last_compute_s = elapsed = time.perf_counter() - start
+        if on_tick is not None:
+            on_tick(elapsed)
         stack.answer()
         k += 1
         return elapsed
@@ -182,4 +252,6 @@ def _fly(stack: _Stack, seconds: float) -> np.ndarray:
 
 
 if __name__ == "__main__":
-    print(json.dumps(run()))
+    import sys
+
+    print(json.dumps(profile_parts() if sys.argv[1:] == ["--profile"] else run(), indent=1))
