@@ -20,8 +20,8 @@ import json
 import struct
 import tempfile
 import time
-from pathlib import Path
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import can
