@@ -15,6 +15,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 GRAVITY_M_S2 = 9.81
 AIR_DENSITY_KG_M3 = 1.225
 
@@ -160,6 +162,15 @@ class NominalModel:
             (m22 - m12) / det,
             (m11 - m21) / det,
         )
+
+    def kernel_constants(self) -> np.ndarray:
+        """The constants of :meth:`dynamics_tuple` for a compiled transcription of it
+        (``onboard.estimation.ekf_kernel``, its ``M_*`` order)."""
+        p = self.params
+        return np.array([self._m11, self._m3rl, self._m3l, self._m22, self.gravity_factor,
+                         self._m3gl, float(self.with_friction), p.joint_viscous_nm_s_rad,
+                         p.radius_m, self.sign_width_m_s, self._weight_n, p.rolling_resistance_m,
+                         self._drag_n_per_v2])  # fmt: skip
 
     # --- eq. 13 ------------------------------------------------------------------------------
     def balance_angle_rad(self, xd_m_s: float, *, include_drag: bool = True) -> float:

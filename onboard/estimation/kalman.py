@@ -1,4 +1,5 @@
-"""Planar state estimator: an EKF on filterpy fusing drive encoder, IMU and RTK at their own rates.
+"""Planar state estimator: an EKF (filterpy, or its compiled transcription) fusing drive
+encoder, IMU and RTK at their own rates.
 
 State ``s = [x, xd, phi, phid, d, b]`` (:mod:`.estimate`), process model with the torque
 command as input (:mod:`.process`), linear measurement models (:mod:`.measurements`). The
@@ -33,7 +34,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from . import measurements as bounds
 from .contact import ContactMonitor
@@ -52,11 +52,11 @@ from .estimate import (
     Fusion,
     SensorStats,
 )
+from .filter_core import ACCEPTED, REJECTED, make_core
 from .gating import InnovationMonitor
 from .lockout import RejectionTimer
-from .measurements import Measurement, make_inv_small, measurement_models, valid
+from .measurements import Measurement, measurement_models, valid
 from .params import EstimatorParams
-from .process import ProcessModel
 from .resets import RtkSupervisor
 
 SENSORS = ("encoder", "imu", "rtk", "rtk_speed")
@@ -72,12 +72,8 @@ class PlanarEstimator:
 
     def __init__(self, params: EstimatorParams | None = None) -> None:
         p = self.params = params or EstimatorParams()
-        self._process = ProcessModel(p)
-        self._kf = KalmanFilter(dim_x=STATE_DIM, dim_z=2)
-        self._kf.inv = make_inv_small()
-        self._fp = np.empty((STATE_DIM, STATE_DIM))  # F P, reused by every prediction
-        self._x_col = np.zeros((STATE_DIM, 1))  # the predicted mean as filterpy's column
-        self._z2 = np.empty((2, 1))  # a 2-dof measurement as filterpy's column
+        self._core = make_core(p)  # EKF_IMPL: filterpy (the reference) or compiled
+        self._process = self._core.process
         self._history = StateHistory(p.history_samples, STATE_DIM)
         self._models = measurement_models(p)
         self._radius_m = p.robot.radius_m
@@ -107,7 +103,7 @@ class PlanarEstimator:
         self._pending_imu: tuple[float, float, float | None] | None = None
         self._pending_rtk: tuple[float, float, float | None, float] | None = None
         self._history.clear()
-        self._process.refresh_jacobian()
+        self._core.refresh_jacobian()
         probs = (p.encoder_gate_prob, p.imu_gate_prob, p.rtk_gate_prob, p.rtk_gate_prob)
         self._mon = {
             name: InnovationMonitor(prob, p.nis_recent_samples, p.nis_cap_factor)
@@ -117,7 +113,7 @@ class PlanarEstimator:
         self._rtk = RtkSupervisor(p.rtk_outage_reset_s, p.rtk_jump_reset_s)
         self._contact = ContactMonitor(p.disturbed_specific_force_m_s2, p.disturbed_hold_s)
         self._accel = (-math.inf, 0.0)  # (time, forward acceleration) of the last IMU sample
-        self._process.set_disturbed(False)
+        self._core.set_disturbed(False)
         self._timers = {
             "encoder": RejectionTimer(p.encoder_reset_s),
             "imu": RejectionTimer(p.imu_reset_s),
@@ -153,7 +149,7 @@ class PlanarEstimator:
             self._invalid_inputs += 1
             return
         self._tau = torque_nm
-        self._process.set_disturbed(self._contact.disturbed(t_s))
+        self._core.set_disturbed(self._contact.disturbed(t_s))
         if self._t is None or not self._initialised:
             if self._t is None or t_s > self._t:
                 self._t = t_s
@@ -171,30 +167,15 @@ class PlanarEstimator:
             accel = self._accel[1]
         n = 1 if dt <= p.max_predict_step_s else math.ceil(dt / p.max_predict_step_s)
         h = dt / n
-        kf, proc = self._kf, self._process
-        xs, xdot = self._xs, self._xdot
-        F, FT, Q, FP, dot = proc.F, proc.FT, proc.Q, self._fp, np.dot
-        P = kf.P
-        try:
-            for _ in range(n):
-                xs, xdot = proc.step(xs, torque_nm, h, accel)
-                # P = F P F' + Q, as filterpy's predict computes it (same products in the same
-                # order: bit-identical) without its per-call checks, the discarded F x and copies
-                P = dot(dot(F, P, out=FP), FT)
-                P += Q
-        except (OverflowError, ValueError):  # math on a blown-up state: sin(inf), huge**2
-            xs = [math.inf] * STATE_DIM
-        if not valid(*xs, limit=bounds.STATE_MAX_ABS):
+        predicted = self._core.predict(self._xs, torque_nm, h, n, accel)
+        if predicted is None:  # a state no robot has (non-finite, beyond STATE_MAX_ABS)
             self._blowup(t_s)
             return
-        x = self._x_col
-        x[:, 0] = xs  # the mean is the model's
-        kf.x = kf.x_prior = x
-        kf.P = kf.P_prior = P
-        self._xs, self._xdot, self._t = xs, xdot, t_s
+        self._xs, self._xdot = predicted
+        self._t = t_s
         self._predicts += 1
         if self._predicts % _SYMMETRISE_EVERY == 0:
-            kf.P = 0.5 * (kf.P + kf.P.T)
+            self._core.symmetrise()
 
     def _blowup(self, t_s: float) -> None:
         """A state no robot has (non-finite or beyond ``STATE_MAX_ABS``): start again from the
@@ -317,7 +298,7 @@ class PlanarEstimator:
             res = self._reset_position(t_m, x, sigma)
             sup.reacquire_resets += res is Fusion.RESET
         else:
-            R = np.array([[sigma * sigma]])
+            R = np.array([[sigma * sigma]])  # 20 Hz: not per tick
             res = self._fuse(mon, self._models["rtk"], t_m, x, R=R)
             if res is Fusion.REJECTED and sup.jumped(t_m, good):
                 res = self._reset_position(t_m, x, sigma)
@@ -344,7 +325,7 @@ class PlanarEstimator:
         return cached
 
     def _compute_estimate(self) -> Estimate:
-        variances = self._kf.P.diagonal().tolist()
+        variances = self._core.covariance.diagonal().tolist()
         health = self._health(variances)
         t = math.nan if self._t is None else self._t
         if not self._initialised:
@@ -353,6 +334,10 @@ class PlanarEstimator:
         x, v, phi, w, d, b, c = self._xs
         sx, sv, sp, sw, sd, sb, sc = [math.sqrt(q) if q > 0.0 else 0.0 for q in variances]
         return Estimate(t, x, v, phi, w, d, (sx, sv, sp, sw, sd), b, sb, health, c, sc)
+
+    def mean_and_covariance(self) -> tuple[list[float], np.ndarray]:
+        """Copies of the state ``s`` (:mod:`.estimate`'s order) and its covariance ``P``."""
+        return list(self._xs), self._core.covariance.copy()
 
     def health(self) -> EstimatorHealth:
         """Flags and counters now (see :class:`EstimatorHealth`)."""
@@ -416,7 +401,7 @@ class PlanarEstimator:
         z1: float | None = None, R: np.ndarray | None = None, gate_scale: float = 1.0,
     ) -> Fusion:  # fmt: skip
         """Gate ``z = (z0[, z1])`` (taken at ``t_m``; ``z1`` for a 2-dof ``model``) at
-        ``gate_scale`` times the chi-square bound and fuse it with filterpy's update."""
+        ``gate_scale`` times the chi-square bound and fuse it with the core's update."""
         p = self.params
         t = self._t if self._t is not None else t_m
         age = t - t_m
@@ -441,29 +426,12 @@ class PlanarEstimator:
         if z1 is not None:
             for j, c in rows[1]:
                 z1 += c * dx[j]
-        kf = self._kf
-        x0, P0 = kf.x, kf.P  # filterpy rebinds x and P: keeping them is the rollback
-        # R through the filter's attribute: update(z, None, H) takes self.R without the
-        # np.isscalar(R) test an explicit R costs (same arithmetic)
-        kf.R = model.R if R is None else R
-        if z1 is None:
-            dof = 1
-            kf.update(z0, None, model.H)
-            y = float(kf.y[0, 0])
-            nis = y * y * float(kf.SI[0, 0])
-        else:
-            dof = 2
-            z2 = self._z2  # filterpy copies z (deepcopy) and never keeps this buffer
-            z2[0, 0], z2[1, 0] = z0, z1
-            kf.update(z2, None, model.H)
-            (y0,), (y1,) = kf.y.tolist()
-            (a, b), (c, d) = kf.SI.tolist()
-            nis = y0 * (a * y0 + b * y1) + y1 * (c * y0 + d * y1)
-        new = kf.x.ravel().tolist()
-        finite = math.isfinite(sum(new) + sum(kf.P.diagonal().tolist()))
-        if not (nis <= mon.gates[dof] * gate_scale and finite):  # a NaN nis fails too
-            kf.x, kf.P = x0, P0
-            if finite and math.isfinite(nis):
+        dof = 1 if z1 is None else 2
+        result, nis, new = self._core.fuse(
+            model.H, model.R if R is None else R, z0, z1, mon.gates[dof] * gate_scale
+        )
+        if result != ACCEPTED:
+            if result == REJECTED:
                 mon.record(nis, dof, False)
                 return Fusion.REJECTED
             mon.invalid += 1
@@ -489,13 +457,11 @@ class PlanarEstimator:
         sw = p.init_sigma_phid_rad_s if rate is None else p.imu_rate_sigma_rad_s
         lag = max(0.0, t0 - t_r)
         self._xs = [x_m + lag * v, v, pitch + (t0 - t_i) * w, w, 0.0, 0.0, 0.0]
-        kf = self._kf
-        kf.x = np.array(self._xs).reshape(STATE_DIM, 1)
         sc2 = p.imu_pitch_bias_sigma_rad**2  # phi = pitch - c: the pitch error is phi's too
         P = np.diag([sigma**2 + (lag * sv) ** 2, sv**2, p.imu_pitch_sigma_rad**2 + sc2, sw**2,
                      p.init_sigma_d_m_s2**2, 0.0, sc2])  # fmt: skip
         P[IPHI, IC] = P[IC, IPHI] = -sc2
-        kf.P = P
+        self._core.set(self._xs, P)
         self._xdot = self._process.derivative(self._xs, self._tau)
         self._t = t0
         self._initialised = True
@@ -518,7 +484,7 @@ class PlanarEstimator:
         s, r = self.params.encoder_sign, self._radius_m
         xs = self._xs
         xs[IB] = reading_rad - s * (xs[IX] / r + xs[IPHI])
-        P = self._kf.P.copy()
+        P = self._core.covariance.copy()
         P[IB, :] = 0.0
         P[:, IB] = 0.0
         J = np.zeros(STATE_DIM)
@@ -527,8 +493,7 @@ class PlanarEstimator:
         P[IB, :] = PJ
         P[:, IB] = PJ
         P[IB, IB] = float(J @ PJ) + self.params.encoder_angle_sigma_rad**2
-        self._kf.P = P
-        self._kf.x = np.array(xs).reshape(STATE_DIM, 1)
+        self._core.set(xs, P)
         self._calibrated = True
 
     def _reset_position(self, t_m: float, x_m: float, sigma_m: float) -> Fusion:
@@ -546,17 +511,15 @@ class PlanarEstimator:
         delta[IX] = new_x - xs[IX]
         self.position_shift_m += delta[IX]
         xs[IX] = new_x
-        P = self._kf.P.copy()
+        P = self._core.covariance.copy()
         for i in (IX, ID):
             P[i, :] = 0.0
             P[:, i] = 0.0
         P[IX, IX] = sigma_m * sigma_m
         P[ID, ID] = self.params.init_sigma_d_m_s2**2
-        self._kf.P = P
+        self._core.set(xs, P)
         if self._calibrated:
             self._anchor_offset(reading)
-        else:
-            self._kf.x = np.array(xs).reshape(STATE_DIM, 1)
         self._history.shift(delta)
         return Fusion.RESET
 
@@ -584,7 +547,7 @@ class PlanarEstimator:
         delta[IPHID] = w - xs[IPHID]
         xs[IPHI] += delta[IPHI]
         xs[IPHID] = w
-        P = self._kf.P.copy()
+        P = self._core.covariance.copy()
         reset_rows = (IPHI,) if rate is None else (IPHI, IPHID)
         for i in reset_rows:
             P[i, :] = 0.0
@@ -594,7 +557,7 @@ class PlanarEstimator:
         P[IPHI, IC] = P[IC, IPHI] = -var_c
         if rate is not None:
             P[IPHID, IPHID] = p.imu_rate_sigma_rad_s**2
-        self._kf.P = P
+        self._core.set(xs, P)
         self._timers["imu"].resets += 1
         self._history.shift(delta)
         self._anchor_offset(reading)

@@ -176,6 +176,12 @@ class EstimatorParams:
     init_sigma_d_m_s2: float = 1.0
     """Initial (and reset) disturbance sigma."""
 
+    # --- implementation ----------------------------------------------------------------------
+    ekf_impl: int = 1
+    """The numerical core (:mod:`.filter_core`): 0 filterpy's ``KalmanFilter`` and the Python
+    process model (the reference definition), 1 their compiled transcription (numba; within
+    1e-9 of the reference, falls back to 0 where numba is missing)."""
+
     def __post_init__(self) -> None:
         positive = (
             "encoder_angle_sigma_rad", "encoder_rate_sigma_rad_s", "imu_pitch_sigma_rad",
@@ -209,6 +215,8 @@ class EstimatorParams:
                 raise ValueError(f"{name} must be in (0, 1), got {value!r}")
         if self.encoder_sign not in (1.0, -1.0):
             raise ValueError(f"encoder_sign must be +1 or -1, got {self.encoder_sign!r}")
+        if self.ekf_impl not in (0, 1):
+            raise ValueError(f"ekf_impl must be 0 (filterpy) or 1 (compiled): {self.ekf_impl!r}")
         if self.history_samples < 2 or self.jacobian_period < 1:
             raise ValueError("history_samples must be >= 2 and jacobian_period >= 1")
 
@@ -238,15 +246,16 @@ _PARAM_ROWS: tuple[tuple[str, str, float, float, str], ...] = (
     ("encoder_reset_s", "EKF_ENC_RST_S", 0.01, 5.0, "s"),
     ("disturbed_specific_force_m_s2", "EKF_DIST_ACC", 0.5, 50.0, "m/s/s"),
     ("disturbed_hold_s", "EKF_DIST_HOLD", 0.0, 2.0, "s"),
+    ("ekf_impl", "EKF_IMPL", 0.0, 1.0, ""),
 )
 
 
 def estimator_params() -> list[Param]:
-    """The ``EKF_*`` parameters (noises, gates, reset times)."""
+    """The ``EKF_*`` parameters (noises, gates, reset times, the implementation)."""
     defaults = EstimatorParams()
     return [
         Param(name, float(getattr(defaults, field_name)), low, high, units,
-              f"EstimatorParams.{field_name}")
+              f"EstimatorParams.{field_name}", integer=field_name == "ekf_impl")
         for field_name, name, low, high, units in _PARAM_ROWS
     ]
 

@@ -60,13 +60,13 @@ _Q_INDEX = _flat((0, 0), (1, 1), (2, 2), (3, 3), (0, 1), (1, 0), (2, 3), (3, 2),
 class ProcessModel:
     """One prediction step of the estimator's state; fills :attr:`F` and :attr:`Q` for it."""
 
-    __slots__ = ("_model", "_period", "_count", "_jac", "_qv", "_qw", "_qt", "_qd", "_qb0",
+    __slots__ = ("model", "_period", "_count", "_jac", "_qv", "_qw", "_qt", "_qd", "_qb0",
                  "_slip2", "_slip_b", "_tau_c", "_var_c", "_hc", "_fc", "F", "FT", "Q",
                  "_f_flat", "_q_flat", "_rolling_q", "_disturbed_q", "_qs_extra", "_qt_rel",
                  "disturbed")  # fmt: skip
 
     def __init__(self, params: EstimatorParams) -> None:
-        self._model = NominalModel(params.robot, gravity_factor=params.gravity_factor)
+        self.model = NominalModel(params.robot, gravity_factor=params.gravity_factor)
         self._period = params.jacobian_period
         self._count = 0
         self._jac: tuple[float, ...] = (0.0,) * 12
@@ -103,6 +103,19 @@ class ProcessModel:
             q = self._disturbed_q if disturbed else self._rolling_q
             self._qv, self._qw, self._qb0, self._qs_extra = q
 
+    def kernel_state(self) -> np.ndarray:
+        """The constants and step state of :func:`.ekf_kernel.predict` (its ``P_*`` order):
+        a fresh array, the Jacobian due at the next step."""
+        ps = np.array([0.0, self._period, 0.0, 0.0, 0.0, 0.0, self._hc, self._fc, self._qt,
+                       self._qt_rel, self._qd, self._slip2, self._slip_b, self._tau_c,
+                       self._var_c])  # fmt: skip
+        self.store_noises(ps)
+        return ps
+
+    def store_noises(self, ps: np.ndarray) -> None:
+        """Write the current (rolling or disturbed) noise densities into a kernel state."""
+        ps[2:6] = self._qv, self._qw, self._qb0, self._qs_extra
+
     def refresh_jacobian(self) -> None:
         """Recompute the Jacobian at the next step."""
         self._count = 0
@@ -116,7 +129,7 @@ class ProcessModel:
 
         Also sets :attr:`F` and :attr:`Q` for the covariance step."""
         x, v, phi, w, d, b, c = s
-        f1, f2, g1, g2 = self._model.dynamics_tuple(v, phi, w)
+        f1, f2, g1, g2 = self.model.dynamics_tuple(v, phi, w)
         a = f1 + g1 * tau_nm + d if accel_m_s2 is None else accel_m_s2
         al = f2 + g2 * tau_nm
         if self._count == 0:
@@ -133,7 +146,7 @@ class ProcessModel:
     def derivative(self, s: list[float], tau_nm: float) -> list[float]:
         """``s'`` at ``s`` (for referring a measurement to a nearby time)."""
         _x, v, phi, w, d, _b, c = s
-        dyn = self._model.dynamics(v, phi, w)
+        dyn = self.model.dynamics(v, phi, w)
         return [v, dyn.f1_m_s2 + dyn.g1_m_s2_per_nm * tau_nm + d, w,
                 dyn.f2_rad_s2 + dyn.g2_rad_s2_per_nm * tau_nm, 0.0, 0.0,
                 -c / self._tau_c]  # fmt: skip
@@ -142,7 +155,7 @@ class ProcessModel:
         self, v: float, phi: float, w: float, f1: float, f2: float, g1: float, g2: float
     ) -> tuple[float, ...]:
         """Forward differences ``(df1, df2, dg1, dg2)`` with respect to ``(xd, phi, phid)``."""
-        dynamics = self._model.dynamics_tuple
+        dynamics = self.model.dynamics_tuple
         out: list[float] = []
         for dv, dp, dw in ((_EPS, 0.0, 0.0), (0.0, _EPS, 0.0), (0.0, 0.0, _EPS)):
             pf1, pf2, pg1, pg2 = dynamics(v + dv, phi + dp, w + dw)

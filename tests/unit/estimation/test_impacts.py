@@ -5,12 +5,14 @@ experiment 3, PID, seed 0, lost at 19.3 s before, with the IMU ignored from the 
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import pytest
 
 from onboard.control.gains_file import load_gains_file
 from onboard.control.registry import make_controller
-from onboard.estimation import Fusion
+from onboard.estimation import EstimatorParams, Fusion
+from sim_bridge import desk_rigs
 from sim_bridge.desk import DeskSetup, run_experiment
 
 from .conftest import settled_estimator
@@ -23,8 +25,12 @@ RTK_UNACCEPTED_MAX_S = 1.0
 
 @pytest.mark.parametrize(("controller", "exp", "seed"), [("pid", 3, 0), ("fai-hsmc", 3, 5)])
 def test_the_course_keeps_the_robot_and_the_estimate_on_the_truth(
-    controller: str, exp: int, seed: int
+    controller: str, exp: int, seed: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    # The reference implementation (EKF_IMPL 0): the run through D1-D3's impacts is chaotic, a
+    # 1e-12 N m change of one torque moves fai-hsmc's xd p99 from 0.19 to 0.29 m/s, so the
+    # compiled core (within 1e-10 of it per call: test_ekf_kernel.py) flies another run.
+    monkeypatch.setattr(desk_rigs, "EstimatorParams", partial(EstimatorParams, ekf_impl=0))
     gains = load_gains_file(f"docs/gains/{controller}.toml")
     ctl = make_controller(controller, preset=gains.preset, settings=dict(gains.settings))
     run = run_experiment(ctl, DeskSetup(experiment=exp, sensors="noisy", seed=seed))
