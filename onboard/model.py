@@ -165,7 +165,7 @@ class NominalModel:
 
     def kernel_constants(self) -> np.ndarray:
         """The constants of :meth:`dynamics_tuple` for a compiled transcription of it
-        (``onboard.estimation.ekf_kernel``, its ``M_*`` order)."""
+        (:mod:`onboard.model_kernel`, its ``M_*`` order)."""
         p = self.params
         return np.array([self._m11, self._m3rl, self._m3l, self._m22, self.gravity_factor,
                          self._m3gl, float(self.with_friction), p.joint_viscous_nm_s_rad,

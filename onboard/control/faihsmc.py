@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 from inspect import signature
 from typing import Any, Literal
 
+from onboard.control import faihsmc_kernel
 from onboard.control.base import Diagnostics, sat
 from onboard.control.faihsmc_surfaces import Affine, SurfaceChain, make_surface_chain
 from onboard.fractional import METHODS
@@ -91,6 +92,8 @@ class FaiHsmcVariant:
       ``S = c1 D^a S1 + c2 D^a S2`` (docs/fractional.md: keeps the position stiffness ``k^2 e``
       for alpha < 1; the same law at alpha = 1). ``S_i'`` in ``sat`` and the laws becomes
       ``D^a S_i`` with it.
+    - ``implementation``: "compiled" runs the step in :mod:`.faihsmc_kernel` where it supports
+      the configuration (bit-identical), else (and with "python") this module's form.
     """
 
     fractional: Literal["cfe", "oustaloup", "gl"] = "cfe"
@@ -102,6 +105,7 @@ class FaiHsmcVariant:
     balance: Literal["drag", "rolling", "printed"] = "drag"
     switching: Literal["smooth", "sign"] = "smooth"
     second_layer: Literal["derivative", "d-alpha"] = "derivative"
+    implementation: Literal["python", "compiled"] = "compiled"
 
     def __post_init__(self) -> None:
         for name, allowed in VARIANT_CHOICES.items():
@@ -121,7 +125,7 @@ VARIANT_CHOICES: dict[str, tuple[str, ...]] = {
     "fractional": ("cfe", "oustaloup", "gl"), "torque_solve": ("current", "previous"),
     "adaptation": ("lyapunov", "printed", "off"), "feedforward": ("model", "printed", "off"),
     "balance": ("drag", "rolling", "printed"), "switching": ("smooth", "sign"),
-    "second_layer": ("derivative", "d-alpha"),
+    "second_layer": ("derivative", "d-alpha"), "implementation": ("python", "compiled"),
 }
 """The values each :class:`FaiHsmcVariant` choice may take (its ``Literal`` types)."""
 
@@ -210,10 +214,16 @@ class FaiHsmc:
         self._chains: tuple[SurfaceChain, SurfaceChain] | None = None
         self._phi_d_cache = (math.nan, 0.0)  # (reference speed, balance angle)
         self._dt_s = 0.0
+        self._kernel = None  # FAI_IMPL: the compiled step where it supports the configuration
+        if v.implementation == "compiled" and faihsmc_kernel.supported(self.config):
+            self._kernel = faihsmc_kernel.CompiledLaw(
+                self.config, self.model.kernel_constants(), self.torque_limit_nm)
         self.reset()
 
     def reset(self) -> None:
         g = self.config.gains
+        if self._kernel is not None:
+            self._kernel.reset()
         self._chains = None
         self._mu = [g.mu0, g.mu0]
         self._eta = [g.eta0, g.eta0]
@@ -244,6 +254,10 @@ class FaiHsmc:
         if reference.xd_m_s != self._phi_d_cache[0]:
             self._phi_d_cache = (reference.xd_m_s, self.balance_angle_rad(reference.xd_m_s))
         phi_d = self._phi_d_cache[1]
+        if self._kernel is not None:
+            self._tau_prev_nm, diagnostics = self._kernel.step(state, reference, dt_s, phi_d)
+            self._mu, self._eta = self._kernel.adaptive_estimates
+            return self._tau_prev_nm, diagnostics
         e_x, e_phi = reference.x_m - state.x_m, phi_d - state.phi_rad
         ed_x, ed_phi = reference.xd_m_s - state.xd_m_s, -state.phid_rad_s
         f1, f2, g1, g2 = self.model.dynamics_tuple(state.xd_m_s, state.phi_rad, state.phid_rad_s)

@@ -167,6 +167,8 @@ FAI_ENUMS: tuple[EnumRow, ...] = (  # choice order is the wire value: append, ne
             ("correct", "as printed")),
     EnumRow("second_layer", "LAYER2", ("derivative", "d-alpha"), "second layer: S_i' (eq. 30) "
             "or D^alpha S_i"),
+    EnumRow("implementation", "IMPL", ("python", "compiled"), "step: the Python form or the "
+            "compiled kernel (alpha = 1, smooth, lyapunov, current; else Python)"),
 )
 FAI_OPTIONS: tuple[OptionRow, ...] = (
     OptionRow("cfe", "cfe_order", "CFE_ORD", 1, MAX_CFE_ORDER, "", "CFE approximation order", True),

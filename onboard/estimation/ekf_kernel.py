@@ -16,14 +16,12 @@ its user-wide cache directory when the package's own is not writable, e.g. an in
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 
-# the nominal model's constants (NominalModel.kernel_constants), in this order
-(M_M11, M_M3RL, M_M3L, M_M22, M_GRAVITY_FACTOR, M_M3GL, M_FRICTION, M_VISCOUS, M_RADIUS,
- M_SIGN_WIDTH, M_WEIGHT, M_ROLLING, M_DRAG) = range(13)  # fmt: skip
+from onboard.model_kernel import dynamics as _dynamics
+from onboard.model_kernel import njit as _njit
+
 # the process model's constants and step state (ProcessModel.kernel_state), in this order
 (P_COUNT, P_PERIOD, P_QV, P_QW, P_QB0, P_QS_EXTRA, P_HC, P_FC, P_QT, P_QT_REL, P_QD, P_SLIP2,
  P_SLIP_B, P_TAU_C, P_VAR_C) = range(15)  # fmt: skip
@@ -32,42 +30,6 @@ ACCEPTED, REJECTED, INVALID = 0, 1, 2
 """Results of :func:`fuse`: fused; gated out (finite); non-finite NIS, state or covariance."""
 _EPS = 1.0e-6  # the process model's forward-difference step (process._EPS)
 _DIM = 7
-
-_njit: Callable[..., Any] | None
-try:  # numba is a dependency; the filterpy reference runs without it
-    from numba import njit as _njit
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    _njit = None
-
-
-def available() -> bool:
-    """True when numba imports (the compiled implementation can be selected)."""
-    return _njit is not None
-
-
-def _dynamics(m: np.ndarray, v: float, phi: float, w: float) -> tuple[float, float, float, float]:
-    """``(f1, f2, g1, g2)``: :meth:`NominalModel.dynamics_tuple` (eq. 10-12) line for line."""
-    c = math.cos(phi)
-    m11, m12, m21, m22 = m[M_M11], m[M_M3RL] * c, m[M_M3L] * c, m[M_M22]
-    s = math.sin(phi)
-    pd2 = w**2
-    r1 = -(-m[M_M3RL] * s * pd2)
-    r2 = -(m[M_GRAVITY_FACTOR] * m[M_M3GL] * s)
-    if m[M_FRICTION] != 0.0:
-        width = m[M_SIGN_WIDTH]
-        if width > 0.0:
-            sgn = math.tanh(v / width)
-        else:
-            sgn = math.copysign(1.0, v) * (1.0 if v != 0.0 else 0.0)
-        tau_c = -m[M_VISCOUS] * (v / m[M_RADIUS] + w)
-        normal_static_n = m[M_WEIGHT] + m[M_M3L] * pd2 * c
-        r1 += tau_c - m[M_ROLLING] * normal_static_n * sgn
-        r1 -= m[M_RADIUS] * (m[M_DRAG] * v * abs(v))
-        r2 += tau_c
-        m12 += m[M_ROLLING] * m[M_M3L] * s * sgn
-    det = m11 * m22 - m12 * m21
-    return ((m22 * r1 - m12 * r2) / det, (m11 * r2 - m21 * r1) / det, (m22 - m12) / det,
-            (m11 - m21) / det)  # fmt: skip
 
 
 def _fill(F: np.ndarray, Q: np.ndarray, ps: np.ndarray, j: np.ndarray, tau: float, h: float,
@@ -257,7 +219,6 @@ def symmetrise(P: np.ndarray) -> None:
 
 
 if _njit is not None:
-    _dynamics = _njit(cache=True, nogil=True)(_dynamics)
     _fill = _njit(cache=True, nogil=True)(_fill)
     predict = _njit(cache=True, nogil=True)(predict)
     fuse = _njit(cache=True, nogil=True)(fuse)

@@ -16,6 +16,8 @@ from typing import Protocol
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
+from onboard import model_kernel
+
 from . import ekf_kernel
 from . import measurements as bounds
 from .estimate import STATE_DIM
@@ -64,7 +66,7 @@ class FilterCore(Protocol):
 
 def make_core(params: EstimatorParams) -> FilterCore:
     """The core ``params.ekf_impl`` selects (filterpy when numba is not there)."""
-    if int(params.ekf_impl) == COMPILED and ekf_kernel.available():
+    if int(params.ekf_impl) == COMPILED and model_kernel.available():
         return CompiledCore(params)
     return FilterpyCore(params)
 

@@ -1,0 +1,239 @@
+"""F-AIHSMC's step compiled with numba, for the configurations of the default's family: the
+integer chain (``alpha = 1``, eq. 20), the smooth switching (eq. 41-42), the Lyapunov laws
+with dead zone and leakage, the current torque solved (Newton, then Illinois regula falsi) and
+the model feed-forward (or none). :class:`~onboard.control.faihsmc.FaiHsmc` with
+``FAI_IMPL = 1`` runs it where :func:`supported` says so, its Python form otherwise.
+
+A transcription of ``FaiHsmc.step`` with ``IntegerSurfaceChain``, ``_newton_smooth``,
+``_solve`` on the smooth ``_ReachingLaw`` and ``_adapt_lyapunov_smooth``: the same scalar
+operations in the same order (no ``fastmath``), so the same torque and internals bit for bit
+(tests/unit/onboard/test_faihsmc_kernel.py). The state lives in one array (``MEMORY``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from onboard.model_kernel import dynamics, njit
+
+if TYPE_CHECKING:
+    from onboard.control.faihsmc import FaiHsmcConfig
+    from onboard.msgs import PlanarState, Reference
+
+# gains (pack_gains), in this order
+(G_K1, G_K2, G_C1, G_C2, G_EPS1, G_EPS2, G_RHO1, G_RHO2, G_KAPPA1, G_KAPPA2, G_BOUNDARY,
+ G_MU_MAX, G_ETA_MAX, G_MU0, G_ETA0, G_ZONE, G_LEAK, G_LIMIT) = range(18)  # fmt: skip
+# memory: the two chains' integral and last e'', the adaptive estimates, the last torque
+M_INTEGRAL, M_EDD_PREV, M_MU, M_ETA, M_U_PREV = 0, 2, 4, 6, 8
+MEMORY = 9
+DIAGNOSTICS = ("S", "S1", "S2", "Sd1", "Sd2", "mu1", "mu2", "eta1", "eta2", "den", "u_raw",
+               "ff_nm", "sat", "phi_d", "e_x", "e_phi")  # fmt: skip
+"""``FaiHsmc.step``'s diagnostics, the order of the kernel's ``diag`` output."""
+_SOLVE_TOL_NM = 1e-7  # faihsmc's
+_SOLVE_ITERATIONS = 60
+_NEWTON_ITERATIONS = 6
+
+
+def _residual(u: float, a0: float, a1: float, s0: float, s1: float, d00: float, d01: float,
+              d10: float, d11: float, w0: float, w1: float, c: float, e1: float, e2: float,
+              inv_b: float) -> tuple[float, float]:
+    """The smooth ``_ReachingLaw(u)``: ``(r, dr/du)``, the same operations."""
+    s = s0 + s1 * u
+    r = a0 + a1 * u + e1 * s + c
+    slope = a1 + e1 * s1
+    t = math.tanh(s)
+    r += e2 * t
+    slope += e2 * (1.0 - t * t) * s1
+    for k in range(2):
+        d0, d1, w = (d00, d01, w0) if k == 0 else (d10, d11, w1)
+        if w == 0.0:
+            continue
+        y = (d0 + d1 * u) * inv_b
+        if -1.0 < y < 1.0:
+            r += w * y
+            slope += w * d1 * inv_b
+        else:
+            r += w if y > 0.0 else -w
+    return r, slope
+
+
+def _solve(a0: float, a1: float, s0: float, s1: float, d00: float, d01: float, d10: float,
+           d11: float, w0: float, w1: float, c: float, e1: float, e2: float, inv_b: float,
+           low: float, high: float, guess: float) -> float:
+    """``faihsmc._solve`` on the smooth law (its Newton phase is ``_newton_smooth``'s)."""
+    u = min(max(guess, low), high)
+    for _ in range(_NEWTON_ITERATIONS):
+        r, slope = _residual(u, a0, a1, s0, s1, d00, d01, d10, d11, w0, w1, c, e1, e2, inv_b)
+        if r == 0.0:
+            return u
+        if slope == 0.0:
+            break
+        u_next = u - r / slope
+        if not low <= u_next <= high:
+            break
+        if abs(u_next - u) < _SOLVE_TOL_NM:
+            return u_next
+        u = u_next
+    a, b = low, high
+    ra = _residual(a, a0, a1, s0, s1, d00, d01, d10, d11, w0, w1, c, e1, e2, inv_b)[0]
+    rb = _residual(b, a0, a1, s0, s1, d00, d01, d10, d11, w0, w1, c, e1, e2, inv_b)[0]
+    if (ra > 0.0) == (rb > 0.0) or ra == 0.0 or rb == 0.0:
+        return a if abs(ra) <= abs(rb) else b
+    side = 0
+    x = a
+    for _ in range(_SOLVE_ITERATIONS):
+        x = (a * rb - b * ra) / (rb - ra)
+        rx = _residual(x, a0, a1, s0, s1, d00, d01, d10, d11, w0, w1, c, e1, e2, inv_b)[0]
+        if rx == 0.0:
+            return x
+        if (rx > 0.0) == (rb > 0.0):
+            b, rb = x, rx
+            if side == -1:
+                ra *= 0.5
+            side = -1
+        else:
+            a, ra = x, rx
+            if side == 1:
+                rb *= 0.5
+            side = 1
+        if b - a < _SOLVE_TOL_NM:
+            break
+    return x
+
+
+def step(g: np.ndarray, model: np.ndarray, mem: np.ndarray, start: bool, x: float, xd: float,
+         phi: float, phid: float, x_ref: float, xd_ref: float, xdd_ref: float, phi_d: float,
+         dt: float, diag: np.ndarray) -> float:
+    """One period of ``FaiHsmc.step`` (finite inputs, ``dt > 0``): the torque; ``mem`` and
+    ``diag`` (``DIAGNOSTICS``) in place. ``start``: the chains start now (first step or a new
+    period)."""
+    e_x, e_phi = x_ref - x, phi_d - phi
+    ed_x, ed_phi = xd_ref - xd, -phid
+    f1, f2, g1, g2 = dynamics(model, xd, phi, phid)
+    edd00, edd01 = xdd_ref - f1, -g1
+    edd10, edd11 = 0.0 - f2, -g2
+    u_prev = mem[M_U_PREV]
+    if start:
+        mem[M_INTEGRAL] = mem[M_INTEGRAL + 1] = 0.0
+        mem[M_EDD_PREV] = edd00 + edd01 * u_prev
+        mem[M_EDD_PREV + 1] = edd10 + edd11 * u_prev
+    inv_dt = 1.0 / dt
+    two_k1, k1_2 = 2.0 * g[G_K1], g[G_K1] * g[G_K1]
+    two_k2, k2_2 = 2.0 * g[G_K2], g[G_K2] * g[G_K2]
+    # IntegerSurfaceChain.evaluate, both subsystems (edd_ops = edd: the current torque)
+    s1 = ed_x + two_k1 * e_x + k1_2 * (mem[M_INTEGRAL] + dt * e_x)
+    sd1_0, sd1_1 = edd00 + two_k1 * ed_x + k1_2 * e_x, edd01
+    sdd1_0 = (edd00 - mem[M_EDD_PREV]) * inv_dt + two_k1 * edd00 + k1_2 * ed_x
+    sdd1_1 = edd01 * inv_dt + two_k1 * edd01
+    s2 = ed_phi + two_k2 * e_phi + k2_2 * (mem[M_INTEGRAL + 1] + dt * e_phi)
+    sd2_0, sd2_1 = edd10 + two_k2 * ed_phi + k2_2 * e_phi, edd11
+    sdd2_0 = (edd10 - mem[M_EDD_PREV + 1]) * inv_dt + two_k2 * edd10 + k2_2 * ed_phi
+    sdd2_1 = edd11 * inv_dt + two_k2 * edd11
+    c1, c2 = g[G_C1], g[G_C2]
+    ck2_0, ck2_1 = 2.0 * g[G_C1] * g[G_K1], 2.0 * g[G_C2] * g[G_K2]
+    sl0, sl1 = c1 * sd1_0 + c2 * sd2_0, c1 * sd1_1 + c2 * sd2_1
+    a0, a1 = c1 * sdd1_0 + c2 * sdd2_0, c1 * sdd1_1 + c2 * sdd2_1
+    w0, w1 = ck2_0 * mem[M_MU], ck2_1 * mem[M_MU + 1]
+    constant = ck2_0 * mem[M_ETA] * s1 + ck2_1 * mem[M_ETA + 1] * s2
+    limit = g[G_LIMIT]
+    low, high = -limit - 0.0, limit - 0.0
+    u_raw = _solve(a0, a1, sl0, sl1, sd1_0, sd1_1, sd2_0, sd2_1, w0, w1, constant, g[G_EPS1],
+                   g[G_EPS2], 1.0 / g[G_BOUNDARY], low, high, u_prev)  # fmt: skip
+    u_ff = u_raw + 0.0
+    tau = -limit if u_ff < -limit else limit if u_ff > limit else u_ff
+    saturated = abs(u_ff) >= limit
+    u = tau - 0.0
+    if not saturated:  # IntegerSurfaceChain.commit
+        mem[M_INTEGRAL] += dt * e_x
+        mem[M_INTEGRAL + 1] += dt * e_phi
+    mem[M_EDD_PREV] = edd00 + edd01 * u
+    mem[M_EDD_PREV + 1] = edd10 + edd11 * u
+    s_value = sl0 + sl1 * u
+    sdot1, sdot2 = sd1_0 + sd1_1 * u, sd2_0 + sd2_1 * u
+    if not saturated:  # _adapt_lyapunov_smooth
+        zone, s = g[G_ZONE], s_value
+        if zone > 0.0:
+            s = s - zone if s > zone else s + zone if s < -zone else 0.0
+        leak = g[G_LEAK] * dt
+        _adapt_step(mem, g, 0, s, s1, sdot1, g[G_RHO1], g[G_KAPPA1], leak, dt)
+        _adapt_step(mem, g, 1, s, s2, sdot2, g[G_RHO2], g[G_KAPPA2], leak, dt)
+    mem[M_U_PREV] = u
+    diag[0], diag[1], diag[2], diag[3], diag[4] = s_value, s1, s2, sdot1, sdot2
+    diag[5], diag[6], diag[7], diag[8] = mem[M_MU], mem[M_MU + 1], mem[M_ETA], mem[M_ETA + 1]
+    diag[9], diag[10], diag[11] = ck2_0 * g1 + ck2_1 * g2, u_raw, 0.0
+    diag[12], diag[13], diag[14], diag[15] = 1.0 if saturated else 0.0, phi_d, e_x, e_phi
+    return tau
+
+
+def _adapt_step(mem: np.ndarray, g: np.ndarray, i: int, s: float, s_i: float, sd_i: float,
+                rho: float, kappa: float, leak: float, dt: float) -> None:
+    """One subsystem of ``_adapt_lyapunov_smooth`` (``s`` already through the dead zone)."""
+    mu_max, eta_max = g[G_MU_MAX], g[G_ETA_MAX]
+    y = sd_i / g[G_BOUNDARY]
+    sat_i = -1.0 if y < -1.0 else 1.0 if y > 1.0 else y
+    mu, eta = mem[M_MU + i], mem[M_ETA + i]
+    m = mu + rho * s * sat_i * dt - leak * (mu - g[G_MU0])
+    n = eta + kappa * s * s_i * dt - leak * (eta - g[G_ETA0])
+    mem[M_MU + i] = 0.0 if m < 0.0 else mu_max if m > mu_max else m
+    mem[M_ETA + i] = 0.0 if n < 0.0 else eta_max if n > eta_max else n
+
+
+def supported(config: FaiHsmcConfig) -> bool:
+    """True when ``config`` is of the family the kernel transcribes (module docstring) and
+    numba is there."""
+    v = config.variant
+    return (njit is not None and config.gains.alpha == 1.0 and v.switching == "smooth"
+            and v.adaptation == "lyapunov" and v.torque_solve == "current"
+            and v.feedforward in ("model", "off"))  # fmt: skip
+
+
+class CompiledLaw:
+    """The kernel's arrays for one controller: gains, model constants, memory, diagnostics."""
+
+    def __init__(self, config: FaiHsmcConfig, model_constants: np.ndarray, limit_nm: float) -> None:
+        g = config.gains
+        self._gains = np.array([g.k1, g.k2, g.c1, g.c2, g.eps1, g.eps2, g.rho1, g.rho2, g.kappa1,
+                                g.kappa2, g.sat_boundary, g.mu_max, g.eta_max, g.mu0, g.eta0,
+                                g.adapt_deadzone, g.leak_per_s, limit_nm])  # fmt: skip
+        self._model = model_constants
+        self._mem = np.zeros(MEMORY)
+        self._diag = np.zeros(len(DIAGNOSTICS))
+        self._dt_s = math.nan  # the period the chains started with (none yet)
+        self.reset()
+        step(self._gains, self._model, self._mem.copy(), True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+             0.0, 0.0, 0.002, self._diag)  # loaded from the disk cache (or compiled) now
+
+    def reset(self) -> None:
+        """As ``FaiHsmc.reset``: the estimates to ``mu0``/``eta0``, the chains restart."""
+        mem, g = self._mem, self._gains
+        mem[:] = 0.0
+        mem[M_MU] = mem[M_MU + 1] = g[G_MU0]
+        mem[M_ETA] = mem[M_ETA + 1] = g[G_ETA0]
+        self._dt_s = math.nan
+
+    @property
+    def adaptive_estimates(self) -> tuple[list[float], list[float]]:
+        """``([mu1, mu2], [eta1, eta2])`` now."""
+        mem = self._mem
+        return [mem[M_MU], mem[M_MU + 1]], [mem[M_ETA], mem[M_ETA + 1]]
+
+    def step(
+        self, state: PlanarState, reference: Reference, dt_s: float, phi_d: float
+    ) -> tuple[float, dict[str, float]]:
+        """``FaiHsmc.step`` for finite inputs and ``dt_s > 0``: torque and diagnostics."""
+        start = dt_s != self._dt_s
+        self._dt_s = dt_s
+        tau = step(self._gains, self._model, self._mem, start, state.x_m, state.xd_m_s,
+                   state.phi_rad, state.phid_rad_s, reference.x_m, reference.xd_m_s,
+                   reference.xdd_m_s2, phi_d, dt_s, self._diag)  # fmt: skip
+        return tau, dict(zip(DIAGNOSTICS, self._diag.tolist(), strict=True))
+
+
+if njit is not None:
+    _residual = njit(cache=True, nogil=True)(_residual)
+    _solve = njit(cache=True, nogil=True)(_solve)
+    _adapt_step = njit(cache=True, nogil=True)(_adapt_step)
+    step = njit(cache=True, nogil=True)(step)

@@ -1,0 +1,59 @@
+"""The nominal model's ``f, g`` (:meth:`onboard.model.NominalModel.dynamics_tuple`, eq.
+10-12) compiled with numba, for the compiled estimator and controller kernels.
+
+Operation for operation the Python arithmetic (no ``fastmath``; ``math.sin``/``cos``/``tanh``
+are the libm functions CPython calls): bit-identical results. ``njit`` is numba's, or None
+where numba is missing (the Python forms then run everywhere).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+# the nominal model's constants (NominalModel.kernel_constants), in this order
+(M_M11, M_M3RL, M_M3L, M_M22, M_GRAVITY_FACTOR, M_M3GL, M_FRICTION, M_VISCOUS, M_RADIUS,
+ M_SIGN_WIDTH, M_WEIGHT, M_ROLLING, M_DRAG) = range(13)  # fmt: skip
+
+njit: Callable[..., Any] | None
+try:  # numba is a dependency; the Python forms run without it
+    from numba import njit
+except ImportError:  # pragma: no cover - exercised only where numba is absent
+    njit = None
+
+
+def available() -> bool:
+    """True when numba imports (the compiled implementations can be selected)."""
+    return njit is not None
+
+
+def dynamics(m: np.ndarray, v: float, phi: float, w: float) -> tuple[float, float, float, float]:
+    """``(f1, f2, g1, g2)``: :meth:`NominalModel.dynamics_tuple` (eq. 10-12) line for line."""
+    c = math.cos(phi)
+    m11, m12, m21, m22 = m[M_M11], m[M_M3RL] * c, m[M_M3L] * c, m[M_M22]
+    s = math.sin(phi)
+    pd2 = w**2
+    r1 = -(-m[M_M3RL] * s * pd2)
+    r2 = -(m[M_GRAVITY_FACTOR] * m[M_M3GL] * s)
+    if m[M_FRICTION] != 0.0:
+        width = m[M_SIGN_WIDTH]
+        if width > 0.0:
+            sgn = math.tanh(v / width)
+        else:
+            sgn = math.copysign(1.0, v) * (1.0 if v != 0.0 else 0.0)
+        tau_c = -m[M_VISCOUS] * (v / m[M_RADIUS] + w)
+        normal_static_n = m[M_WEIGHT] + m[M_M3L] * pd2 * c
+        r1 += tau_c - m[M_ROLLING] * normal_static_n * sgn
+        r1 -= m[M_RADIUS] * (m[M_DRAG] * v * abs(v))
+        r2 += tau_c
+        m12 += m[M_ROLLING] * m[M_M3L] * s * sgn
+    det = m11 * m22 - m12 * m21
+    return ((m22 * r1 - m12 * r2) / det, (m11 * r2 - m21 * r1) / det, (m22 - m12) / det,
+            (m11 - m21) / det)  # fmt: skip
+
+
+if njit is not None:
+    dynamics = njit(cache=True, nogil=True)(dynamics)

@@ -1,0 +1,76 @@
+"""F-AIHSMC's compiled step (FAI_IMPL 1) against its Python form (FAI_IMPL 0): fed the same
+states, the same torque and the same internals, bit for bit, over desk runs through D1-D3
+(saturation, the adaptive laws, a restart) and on states far from the reference."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from onboard.control.faihsmc import PRESETS, FaiHsmc, config_with
+from onboard.control.faihsmc_kernel import supported
+from onboard.msgs import PlanarState, Reference
+from sim_bridge.desk import DeskSetup, run_experiment
+
+
+class TwinController:
+    """The compiled and the Python F-AIHSMC stepped alike; the compiled one's torque drives."""
+
+    name = "fai-hsmc"
+
+    def __init__(self, preset: str = "default", **settings: Any) -> None:
+        config = PRESETS[preset]
+        self.compiled = FaiHsmc(config_with(config, implementation="compiled", **settings))
+        self.python = FaiHsmc(config_with(config, implementation="python", **settings))
+        assert self.compiled._kernel is not None and self.python._kernel is None
+        self.steps = 0
+        self.saturated = 0
+
+    def reset(self) -> None:
+        self.compiled.reset()
+        self.python.reset()
+
+    def step(self, state: PlanarState, reference: Reference, dt_s: float) -> tuple[float, Any]:
+        got, want = self.compiled.step(state, reference, dt_s), self.python.step(state,
+                                                                                 reference, dt_s)
+        assert got == want, (self.steps, state, reference)  # torque and every diagnostic
+        assert (self.compiled._mu, self.compiled._eta) == (self.python._mu, self.python._eta)
+        self.steps += 1
+        self.saturated += got[1].get("sat", 0.0) == 1.0
+        return got
+
+
+@pytest.mark.parametrize(("preset", "experiment", "settings"), [
+    ("default", 3, {}), ("paper-alpha1", 1, {}), ("default", 2, {"feedforward": "off"}),
+])
+def test_desk_runs_are_bit_identical(preset: str, experiment: int,
+                                     settings: dict[str, Any]) -> None:
+    twin = TwinController(preset, **settings)
+    run = run_experiment(twin, DeskSetup(experiment=experiment))  # type: ignore[arg-type]
+    assert twin.steps == run.trace.t_s.size > 9000
+
+
+def test_far_states_restarts_and_bad_input_are_bit_identical() -> None:
+    twin = TwinController()
+    rng = np.random.default_rng(3)
+    for k in range(3000):
+        if k % 700 == 0:
+            twin.reset()
+        x, xd, phi, phid = rng.normal(0.0, (2.0, 3.0, 0.8, 4.0))
+        dt_s = 0.002 if k < 2000 else 0.001  # a new period restarts the chains
+        twin.step(PlanarState(x, xd, phi, phid), Reference(0.01 * k, 3.0, 0.0), dt_s)
+    assert twin.saturated > 100
+    for bad in (math.nan, math.inf):
+        twin.step(PlanarState(bad, 0.0, 0.0, 0.0), Reference(0.0, 3.0, 0.0), 0.002)
+    twin.step(PlanarState(0.0, 0.0, 0.0, 0.0), Reference(0.0, 3.0, 0.0), 0.0)
+
+
+def test_only_the_transcribed_configurations_are_compiled() -> None:
+    assert supported(PRESETS["default"]) and supported(PRESETS["paper-alpha1"])
+    for preset in ("paper", "fractional", "paper-printed"):
+        assert not supported(PRESETS[preset])
+        assert FaiHsmc(PRESETS[preset])._kernel is None
+    assert not supported(config_with(PRESETS["default"], switching="sign"))
