@@ -123,6 +123,18 @@ def desk_speed_x_realtime(name: str, repeats: int = 3) -> float:
     return round(statistics.median(speeds), 1)
 
 
+def desk_noisy_speed_x_realtime(repeats: int = 3) -> dict[str, float]:
+    """Simulated s per wall s of experiment 1 with noisy sensing (the emulated drives, IMU and
+    RTK through the onboard estimator; 20 s), F-AIHSMC: median and min of ``repeats``."""
+    speeds = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run = run_experiment(make_controller("fai-hsmc"),
+                             DeskSetup(experiment=1, course="paper", sensors="noisy"))
+        speeds.append(float(run.trace.t_s[-1]) / (time.perf_counter() - t0))
+    return {"median": round(statistics.median(speeds), 1), "min": round(min(speeds), 1)}
+
+
 FRACTIONAL_CASES: dict[str, tuple[str, dict[str, Any]]] = {
     "alpha1-default": ("default", {}),
     "derivative-cfe3": ("paper", {}),
@@ -175,6 +187,9 @@ register("fai_fractional_step_us", "us per FaiHsmc.step (p50/p99) by second laye
 register("desk_speed_x_realtime", "simulated s per wall s, in-process desk experiment 1 (paper "
          "course, 500 Hz, ideal sensing: plant + controller), per controller, median of 3",
          _per_controller(desk_speed_x_realtime))
+register("desk_noisy_speed_x_realtime", "simulated s per wall s, desk experiment 1 with noisy "
+         "sensing (emulated devices + the onboard estimator, 20 s), F-AIHSMC, median/min of 3",
+         desk_noisy_speed_x_realtime)
 register("estimator_step_us", "us, PlanarEstimator predict + one encoder update (p50/p99, "
          "5000 steps of a robot at 3 m/s)", loop_bench.estimator_step_us)
 register("tick_compute", {

@@ -9,7 +9,10 @@ where numba is missing (the Python forms then run everywhere).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import os
+import tempfile
+from collections.abc import Callable, MutableMapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,6 +21,25 @@ import numpy as np
 (M_M11, M_M3RL, M_M3L, M_M22, M_GRAVITY_FACTOR, M_M3GL, M_FRICTION, M_VISCOUS, M_RADIUS,
  M_SIGN_WIDTH, M_WEIGHT, M_ROLLING, M_DRAG) = range(13)  # fmt: skip
 
+
+
+def use_writable_cache_dir(environ: MutableMapping[str, str] = os.environ) -> None:
+    """numba caches compiled kernels beside their source, else in the user's cache directory;
+    where neither is writable (an installed wheel run by a service user without a home) it
+    would compile at every start: then ``NUMBA_CACHE_DIR`` is set to a directory of the
+    user's in the temp dir. Before numba is imported; an explicit ``NUMBA_CACHE_DIR`` wins."""
+    if "NUMBA_CACHE_DIR" in environ:
+        return
+    beside = Path(__file__).parent
+    user = Path(environ.get("XDG_CACHE_HOME") or Path(environ.get("HOME", "/nonexistent"),
+                                                      ".cache"))  # fmt: skip
+    if os.access(beside, os.W_OK) or os.access(user, os.W_OK):
+        return
+    own = Path(tempfile.gettempdir(), f"spherepilot-numba-{os.getuid()}")
+    environ["NUMBA_CACHE_DIR"] = str(own)
+
+
+use_writable_cache_dir()
 njit: Callable[..., Any] | None
 try:  # numba is a dependency; the Python forms run without it
     from numba import njit

@@ -254,9 +254,8 @@ class FaiHsmc:
         if reference.xd_m_s != self._phi_d_cache[0]:
             self._phi_d_cache = (reference.xd_m_s, self.balance_angle_rad(reference.xd_m_s))
         phi_d = self._phi_d_cache[1]
-        if self._kernel is not None:
+        if self._kernel is not None:  # its memory holds the estimates (diagnostics mu1...)
             self._tau_prev_nm, diagnostics = self._kernel.step(state, reference, dt_s, phi_d)
-            self._mu, self._eta = self._kernel.adaptive_estimates
             return self._tau_prev_nm, diagnostics
         e_x, e_phi = reference.x_m - state.x_m, phi_d - state.phi_rad
         ed_x, ed_phi = reference.xd_m_s - state.xd_m_s, -state.phid_rad_s

@@ -214,12 +214,6 @@ class CompiledLaw:
         mem[M_ETA] = mem[M_ETA + 1] = g[G_ETA0]
         self._dt_s = math.nan
 
-    @property
-    def adaptive_estimates(self) -> tuple[list[float], list[float]]:
-        """``([mu1, mu2], [eta1, eta2])`` now."""
-        mem = self._mem
-        return [mem[M_MU], mem[M_MU + 1]], [mem[M_ETA], mem[M_ETA + 1]]
-
     def step(
         self, state: PlanarState, reference: Reference, dt_s: float, phi_d: float
     ) -> tuple[float, dict[str, float]]:
@@ -229,7 +223,13 @@ class CompiledLaw:
         tau = step(self._gains, self._model, self._mem, start, state.x_m, state.xd_m_s,
                    state.phi_rad, state.phid_rad_s, reference.x_m, reference.xd_m_s,
                    reference.xdd_m_s2, phi_d, dt_s, self._diag)  # fmt: skip
-        return tau, dict(zip(DIAGNOSTICS, self._diag.tolist(), strict=True))
+        (s, s1, s2, sd1, sd2, mu1, mu2, eta1, eta2, den, u_raw, ff_nm, saturated, phi_d, e_x,
+         e_phi) = self._diag.tolist()  # fmt: skip
+        return tau, {  # a literal: twice as fast as dict(zip(DIAGNOSTICS, ...))
+            "S": s, "S1": s1, "S2": s2, "Sd1": sd1, "Sd2": sd2, "mu1": mu1, "mu2": mu2,
+            "eta1": eta1, "eta2": eta2, "den": den, "u_raw": u_raw, "ff_nm": ff_nm,
+            "sat": saturated, "phi_d": phi_d, "e_x": e_x, "e_phi": e_phi,
+        }  # fmt: skip
 
 
 if njit is not None:

@@ -191,8 +191,9 @@ class CompiledCore:
             self._P[:] = P
 
     def set_disturbed(self, disturbed: bool) -> None:
-        self.process.set_disturbed(disturbed)
-        self.process.store_noises(self._ps)
+        if disturbed != self.process.disturbed:  # every tick: the kernel's copy on a change
+            self.process.set_disturbed(disturbed)
+            self.process.store_noises(self._ps)
 
     def refresh_jacobian(self) -> None:
         self._ps[ekf_kernel.P_COUNT] = 0.0

@@ -1,17 +1,22 @@
 """F-AIHSMC's compiled step (FAI_IMPL 1) against its Python form (FAI_IMPL 0): fed the same
-states, the same torque and the same internals, bit for bit, over desk runs through D1-D3
+states, the same torque and the same internals (the diagnostics: S, S_i, S_i', mu_i, eta_i,
+the raw torque...), bit for bit, over desk runs through D1-D3
 (saturation, the adaptive laws, a restart) and on states far from the reference."""
 
 from __future__ import annotations
 
 import math
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from onboard import model_kernel
 from onboard.control.faihsmc import PRESETS, FaiHsmc, config_with
 from onboard.control.faihsmc_kernel import supported
+from onboard.model_kernel import use_writable_cache_dir
 from onboard.msgs import PlanarState, Reference
 from sim_bridge.desk import DeskSetup, run_experiment
 
@@ -37,7 +42,6 @@ class TwinController:
         got, want = self.compiled.step(state, reference, dt_s), self.python.step(state,
                                                                                  reference, dt_s)
         assert got == want, (self.steps, state, reference)  # torque and every diagnostic
-        assert (self.compiled._mu, self.compiled._eta) == (self.python._mu, self.python._eta)
         self.steps += 1
         self.saturated += got[1].get("sat", 0.0) == 1.0
         return got
@@ -74,3 +78,15 @@ def test_only_the_transcribed_configurations_are_compiled() -> None:
         assert not supported(PRESETS[preset])
         assert FaiHsmc(PRESETS[preset])._kernel is None
     assert not supported(config_with(PRESETS["default"], switching="sign"))
+
+
+def test_the_kernel_cache_goes_where_it_can_be_written(monkeypatch: pytest.MonkeyPatch) -> None:
+    env = {"HOME": "/home/spherepilot"}
+    use_writable_cache_dir(env)  # the package's own directory is writable here: numba's
+    assert "NUMBA_CACHE_DIR" not in env
+    monkeypatch.setattr(model_kernel.os, "access", lambda path, mode: False)
+    use_writable_cache_dir(env)  # an installed wheel, no home: the temp dir
+    assert Path(env["NUMBA_CACHE_DIR"]).parent == Path(tempfile.gettempdir())
+    explicit = {"NUMBA_CACHE_DIR": "/somewhere"}
+    use_writable_cache_dir(explicit)
+    assert explicit == {"NUMBA_CACHE_DIR": "/somewhere"}
