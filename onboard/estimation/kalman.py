@@ -427,9 +427,10 @@ class PlanarEstimator:
             for j, c in rows[1]:
                 z1 += c * dx[j]
         dof = 1 if z1 is None else 2
-        result, nis, new = self._core.fuse(
-            model.H, model.R if R is None else R, z0, z1, mon.gates[dof] * gate_scale
-        )
+        noise = model.R if R is None else R
+        if noise is None:  # a model whose R comes per sample (RTK) given none: a bug
+            raise ValueError("this measurement model needs its R with every sample")
+        result, nis, new = self._core.fuse(model.H, noise, z0, z1, mon.gates[dof] * gate_scale)
         if result != ACCEPTED:
             if result == REJECTED:
                 mon.record(nis, dof, False)
