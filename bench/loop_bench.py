@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from onboard.clock import WallClock
 from onboard.control.registry import make_controller
 from onboard.estimation import EstimatorParams, PlanarEstimator
-from onboard.loop import ControlLoop
+from onboard.loop.clock import WallClock
+from onboard.loop.control_loop import ControlLoop
 from onboard.msgs import Reference
 
 R_M = 0.2
@@ -54,7 +54,7 @@ def estimator_step_us(steps: int = 5000) -> dict[str, float]:
 
 
 def wall_loop(rate_hz: float, seconds: float = 10.0, work: str = "vehicle") -> dict[str, float]:
-    """The loop on the wall clock (:class:`~onboard.clock.WallClock` + ControlLoop) for
+    """The loop on the wall clock (:class:`~onboard.loop.clock.WallClock` + ControlLoop) for
     ``seconds``.
 
     ``work="vehicle"``: each tick is the whole onboard tick of :mod:`bench.tick_bench`
@@ -102,13 +102,13 @@ def wall_loop(rate_hz: float, seconds: float = 10.0, work: str = "vehicle") -> d
 def wall_loop_process(rate_hz: float, seconds: float = 10.0, *,
                       realtime: bool = True) -> dict[str, Any]:
     """:func:`wall_loop` in a child process that first asks for SCHED_FIFO and locked memory
-    (:func:`onboard.clock.try_realtime_scheduling`, what ``onboard run`` does with
+    (:func:`onboard.loop.clock.try_realtime_scheduling`, what ``onboard run`` does with
     ``realtime = true``), so the rest of the benchmarks keep normal scheduling. ``scheduling``
     in the result says what was granted."""
     code = (
         "import json\n"
         "from bench import loop_bench\n"
-        "from onboard.clock import try_realtime_scheduling\n"
+        "from onboard.loop.clock import try_realtime_scheduling\n"
         f"granted = try_realtime_scheduling() if {realtime!r} else 'normal scheduling'\n"
         f"result = loop_bench.wall_loop({rate_hz!r}, {seconds!r})\n"
         "result['scheduling'] = granted\n"

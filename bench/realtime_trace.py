@@ -38,11 +38,11 @@ from typing import Any
 import numpy as np
 
 from bench.realtime_check import _env, _free_udp_port, _stop, cpu_hog, hardware_sched
-from onboard.config import VehicleConfig
-from onboard.devices import DeviceConfig
 from onboard.drivers.can_drive import CanDriveClient
 from onboard.protocols import odrive_can as oc
 from onboard.service import ServiceOptions, all_params, run_service
+from onboard.setup.config import VehicleConfig
+from onboard.setup.devices import DeviceConfig
 from onboard.vehicle import Vehicle
 
 ENCODER_0 = oc.make_id(0, oc.CmdId.GET_ENCODER_ESTIMATES)
@@ -190,7 +190,7 @@ def _slow_targets() -> list[tuple[type, str]]:
     from onboard.estimation import PlanarEstimator
     from onboard.log import LogWriter
     from onboard.mavlink.endpoint import MavlinkEndpoint
-    from onboard.sensor_inputs import SensorInputs
+    from onboard.sensors.inputs import SensorInputs
 
     return [(PlanarEstimator, "predict"), (PlanarEstimator, "estimate"),
             (SensorInputs, "encoder"), (SensorInputs, "imu"), (SensorInputs, "rtk"),

@@ -26,11 +26,11 @@ from typing import Any
 import can
 import numpy as np
 
-from onboard.config import VehicleConfig
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkReader
 from onboard.estimation import PlanarEstimator
 from onboard.estimation.params import estimator_params_from_store
 from onboard.service import SimTime, _open_log, all_params
+from onboard.setup.config import VehicleConfig
 from onboard.vehicle import Devices, Vehicle
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.simulation import SimConfig, Simulation

@@ -19,9 +19,9 @@ from collections.abc import Sequence
 from importlib.metadata import version
 from typing import NoReturn
 
-from onboard.closed_pipe import run_quietly_on_closed_pipe
-from onboard.devices import DeviceConfig
-from onboard.errors import ConfigError, SpherePilotError
+from onboard.setup.devices import DeviceConfig
+from onboard.support.closed_pipe import run_quietly_on_closed_pipe
+from onboard.support.errors import ConfigError, SpherePilotError
 
 PROG = "spherepilot-onboard"
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -79,7 +79,7 @@ def _add_probe(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 def _probe(args: argparse.Namespace) -> int:
-    from onboard.probe import format_report, run_probe  # imports python-can and pyserial
+    from onboard.setup.probe import format_report, run_probe  # imports python-can and pyserial
 
     devices = load_devices(args)
     print(f"{PROG} probe: listening {args.seconds:g} s ...", file=sys.stderr)
@@ -127,9 +127,9 @@ def _run(args: argparse.Namespace) -> int:
     import logging
     from pathlib import Path
 
-    from onboard.config import VehicleConfig
     from onboard.mavlink.signing import read_key_file
     from onboard.service import ServiceOptions, run_service
+    from onboard.setup.config import VehicleConfig
 
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")

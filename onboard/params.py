@@ -24,8 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import SupportsFloat
 
-from onboard.errors import ConfigError
-from onboard.fileio import write_atomically
+from onboard.support.errors import ConfigError
+from onboard.support.fileio import write_atomically
 
 NAME_MAX_CHARS = 16  # MAVLink param_id is char[16]
 _NAME_RE = re.compile(r"[A-Z][A-Z0-9_]*")

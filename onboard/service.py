@@ -21,21 +21,23 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Literal, TypeVar
 
-from onboard.clock import Clock, LockstepClock, WallClock, try_realtime_scheduling
-from onboard.config import VehicleConfig
 from onboard.control.params import controller_params
-from onboard.device_watch import DEVICE_WATCH_PARAMS, DevicesGone, DeviceWatch, device_probes
-from onboard.devices import DeviceConfig
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkReader, open_can_bus
 from onboard.drivers.io_poller import IoPoller
-from onboard.errors import ConfigError
 from onboard.estimation import PlanarEstimator
 from onboard.estimation.params import estimator_params, estimator_params_from_store
-from onboard.estimator_failsafe import EKF_FAILSAFE_PARAMS
-from onboard.failure_injection import FAILURE_PARAMS
+from onboard.failsafes.checks import SAFETY_PARAMS, LoopWatchdog
+from onboard.failsafes.device_watch import (
+    DEVICE_WATCH_PARAMS,
+    DevicesGone,
+    DeviceWatch,
+    device_probes,
+)
+from onboard.failsafes.estimator import EKF_FAILSAFE_PARAMS
 from onboard.log import LogWriter
 from onboard.log.recording import LOG_PARAMS, WINDOW_S, ArmedRecording
-from onboard.loop import LOOP_PARAMS, ControlLoop, OverrunWindow
+from onboard.loop.clock import Clock, LockstepClock, WallClock, try_realtime_scheduling
+from onboard.loop.control_loop import LOOP_PARAMS, ControlLoop, OverrunWindow
 from onboard.mavlink.endpoint import MavlinkEndpoint
 from onboard.mavlink.signing import SigningConfig, read_key_file
 from onboard.mavlink.signing_store import TimestampStore
@@ -43,7 +45,10 @@ from onboard.modes import MODE_PARAMS
 from onboard.msgs import Reference
 from onboard.params import ParamStore
 from onboard.protocols.odrive_can import AxisState
-from onboard.safety import SAFETY_PARAMS, LoopWatchdog
+from onboard.sensors.failure_injection import FAILURE_PARAMS
+from onboard.setup.config import VehicleConfig
+from onboard.setup.devices import DeviceConfig
+from onboard.support.errors import ConfigError
 from onboard.vehicle import LONG_AXIS_NODE, Devices, Vehicle
 
 log = logging.getLogger("spherepilot.onboard")

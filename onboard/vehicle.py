@@ -16,19 +16,26 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
-from onboard import transitions
-from onboard.can_bus_events import CanBusEvents
-from onboard.config import VehicleConfig
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
-from onboard.drive_axis_watch import DriveAxisWatch
-from onboard.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
 from onboard.drivers.drive_types import DriveFault, DriveSnapshot
-from onboard.errors import CommandError, SpherePilotError
 from onboard.estimation import Estimate, EstimatorHealth, PlanarEstimator
-from onboard.estimator_failsafe import EstimatorFailsafe, RawSensors, ekf_failsafe_config
-from onboard.failure_injection import FailureInjector
+from onboard.events import transitions
+from onboard.events.can_bus_events import CanBusEvents
+from onboard.events.rtk_events import RtkEvents
+from onboard.failsafes.checks import (
+    Action,
+    FailsafeEvent,
+    Failsafes,
+    VehicleHealth,
+    check_speed_setpoint,
+    prearm_failures,
+    safety_config,
+)
+from onboard.failsafes.drive_axis_watch import DriveAxisWatch
+from onboard.failsafes.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
+from onboard.failsafes.estimator import EstimatorFailsafe, RawSensors, ekf_failsafe_config
 from onboard.mavlink.estimator_status import estimator_status
 from onboard.mavlink.vehicle_api import (
     ACCEPTED,
@@ -47,18 +54,11 @@ from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
 from onboard.msgs import Reference
 from onboard.params import Param, ParamStore
 from onboard.protocols.odrive_can import AxisState, ControlMode, InputMode
-from onboard.rtk_events import RtkEvents
-from onboard.safety import (
-    Action,
-    FailsafeEvent,
-    Failsafes,
-    VehicleHealth,
-    check_speed_setpoint,
-    prearm_failures,
-    safety_config,
-)
-from onboard.sensor_inputs import SensorInputs
-from onboard.sensor_readout import SensorReadout
+from onboard.sensors.failure_injection import FailureInjector
+from onboard.sensors.inputs import SensorInputs
+from onboard.sensors.readout import SensorReadout
+from onboard.setup.config import VehicleConfig
+from onboard.support.errors import CommandError, SpherePilotError
 
 log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
@@ -252,7 +252,7 @@ class Vehicle:
 
     def _follow_rtk_events(self, health: EstimatorHealth) -> None:
         """A position reset moves the active mode's reference with the estimate; RTK resets,
-        losses and reacquisitions are reported (``onboard.rtk_events``)."""
+        losses and reacquisitions are reported (``onboard.events.rtk_events``)."""
         dx_m, texts = self._rtk_events.update(self.estimator.position_shift_m, health)
         if dx_m != 0.0 and self._mode_started:
             self.mode.shift(dx_m)
@@ -290,7 +290,7 @@ class Vehicle:
 
     def _watch_estimator(self, t_s: float, estimate: Estimate, raw: RawSensors) -> None:
         """Engage the estimator failsafe when the estimate cannot be trusted (HOLD, braking on
-        the raw sensors: :mod:`onboard.estimator_failsafe`)."""
+        the raw sensors: :mod:`onboard.failsafes.estimator`)."""
         reason = self.ekf_failsafe.check(t_s, estimate, raw)
         if reason is None:
             return
@@ -347,7 +347,7 @@ class Vehicle:
             self._switch(self.hold, self._t_s, transitions.failsafe(event.reason))
 
     def _react_to_drive_loss(self, event: FailsafeEvent | None, speed: float) -> bool:
-        """A lost drive: brake in HOLD, then disarm (``onboard.drive_loss``); True if this
+        """A lost drive: brake in HOLD, then disarm (``onboard.failsafes.drive_loss``); True if this
         tick's event was handled here."""
         lost = event.reason if event is not None and event.action is Action.BRAKE else None
         verdict = self._drive_loss.update(self._t_s, lost, speed, self.failsafes.config)
@@ -366,7 +366,7 @@ class Vehicle:
 
     # --- state changes (call with the lock held) --------------------------------------------
     def _switch(self, mode: Mode, t_s: float, cause: transitions.Cause) -> None:
-        """Enter ``mode``; a change of mode says why (``onboard.transitions``)."""
+        """Enter ``mode``; a change of mode says why (``onboard.events.transitions``)."""
         if mode is not self.mode:
             text = transitions.mode_change_text(self.mode.name, mode.name, cause)
             self._statustext(cause.severity, text)
@@ -378,7 +378,7 @@ class Vehicle:
             mode.enter(t_s, estimate.planar)
 
     def _disarm(self, cause: transitions.Cause) -> None:
-        """Disarm (IDLE); an armed vehicle says why (``onboard.transitions``)."""
+        """Disarm (IDLE); an armed vehicle says why (``onboard.events.transitions``)."""
         if self.armed:
             self._statustext(cause.severity, transitions.disarm_text(cause))
         self.armed = False

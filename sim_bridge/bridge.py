@@ -53,8 +53,8 @@ from typing import Any, Literal
 
 import can
 
-from onboard.fileio import write_atomically
 from onboard.log import LogFormatError, LogWriter
+from onboard.support.fileio import write_atomically
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.emulators.pty import PtyPort
 from sim_bridge.hub_process import HubProcess, HubStartError

@@ -14,7 +14,7 @@ from collections.abc import Iterator, Sequence
 from importlib.metadata import version
 from typing import cast
 
-from onboard.closed_pipe import run_quietly_on_closed_pipe
+from onboard.support.closed_pipe import run_quietly_on_closed_pipe
 from sim_bridge.serve import add_serve_parser
 from sim_bridge.study_cli import add_study_parsers
 from sim_bridge.tuning.cli import add_tune_parser

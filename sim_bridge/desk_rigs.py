@@ -10,13 +10,13 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
-from onboard.config import Mounting
 from onboard.estimation import EstimatorParams, PlanarEstimator
 from onboard.msgs import PlanarState
 from onboard.protocols import odrive_can as oc
 from onboard.protocols.nmea import Gga, Gst, NmeaReader, Vtg
 from onboard.protocols.xbus import ImuSample, XbusDeframer
-from onboard.sensor_inputs import SensorInputs
+from onboard.sensors.inputs import SensorInputs
+from onboard.setup.config import Mounting
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.plant import Course, Plant, PlantParams, PlantState
 from sim_bridge.simulation import LONG_AXIS_NODE, SimConfig, Simulation

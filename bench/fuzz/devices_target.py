@@ -13,8 +13,8 @@ from bench.fuzz.harness import LIMIT_NM, MemoryBus, SilentPort, Tally
 from bench.fuzz.streams import can_frame, nmea_line, xbus_chunk
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkReader
 from onboard.drivers.serial_reader import SerialReader
-from onboard.errors import CommandError
 from onboard.protocols import nmea, xbus
+from onboard.support.errors import CommandError
 
 RECOVERY_EVERY = 100  # a good frame / sentence after the garbage must still decode
 MARKER = xbus.encode_mtdata2(xbus.ImuSample(packet_counter=4242,

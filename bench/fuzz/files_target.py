@@ -17,7 +17,6 @@ from typing import Any
 
 from bench.fuzz.gen import absurd_float
 from bench.fuzz.harness import Tally
-from onboard.config import VehicleConfig
 from onboard.control import faihsmc
 from onboard.control.gains_file import load_gains_file
 from onboard.control.registry import (
@@ -27,9 +26,10 @@ from onboard.control.registry import (
     preset_names,
     setting_names,
 )
-from onboard.devices import DeviceConfig
-from onboard.errors import ConfigError
 from onboard.msgs import PlanarState, Reference
+from onboard.setup.config import VehicleConfig
+from onboard.setup.devices import DeviceConfig
+from onboard.support.errors import ConfigError
 
 TABLES = ("mavlink", "devices", "signing", "loop", "storage", "origin", "mounting", "extra")
 KEYS = ("urls", "sysid", "key", "allow_unsigned_read", "timestamp", "realtime", "params",

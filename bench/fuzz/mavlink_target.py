@@ -16,12 +16,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from bench.fuzz.gen import absurd_float, int_in, mutate, random_bytes
 from bench.fuzz.harness import MemoryBus, Tally
-from onboard.config import VehicleConfig
 from onboard.drivers import CanDriveClient, DriveClientConfig
 from onboard.estimation import EstimatorParams, PlanarEstimator
 from onboard.mavlink import MavlinkEndpoint
 from onboard.mavlink.signing import SigningConfig, wall_ticks
 from onboard.service import all_params
+from onboard.setup.config import VehicleConfig
 from onboard.vehicle import Devices, Vehicle
 
 M = mavlink2

@@ -12,7 +12,6 @@ import can
 from bench.fuzz.gen import absurd_float
 from bench.fuzz.harness import MemoryBus, SilentPort, Tally
 from bench.fuzz.streams import can_frame, nmea_line, xbus_chunk
-from onboard.config import VehicleConfig
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkReader
 from onboard.drivers.serial_reader import SerialReader
 from onboard.estimation import PlanarEstimator
@@ -21,6 +20,7 @@ from onboard.protocols import nmea, xbus
 from onboard.protocols import odrive_can as oc
 from onboard.protocols.errors import EncodeError
 from onboard.service import all_params
+from onboard.setup.config import VehicleConfig
 from onboard.vehicle import Devices, Vehicle
 
 ORIGIN = (47.397742, 8.545594)  # VehicleConfig's default origin

@@ -33,9 +33,9 @@ from onboard.control.setting_table import (
     option_default,
 )
 from onboard.control.setting_table import preset_params as _table_preset_params
-from onboard.errors import ConfigError
 from onboard.model import BYQ_GS, RobotParams
 from onboard.params import Param, ParamStore
+from onboard.support.errors import ConfigError
 
 CTL_TYPE = "CTL_TYPE"
 CTL_TYPES: tuple[str, ...] = ("fai-hsmc", "ahsmc", "hsmc", "pid")  # value -> name; never reorder

@@ -28,10 +28,10 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from onboard.control import ahsmc, faihsmc, hsmc, pid
-from onboard.errors import ConfigError
 from onboard.fractional import METHODS
 from onboard.fractional.cfe import MAX_CFE_ORDER
 from onboard.params import Param
+from onboard.support.errors import ConfigError
 
 CONTROLLERS: tuple[str, ...] = ("fai-hsmc", "ahsmc", "hsmc", "pid")
 PREFIXES: Mapping[str, str] = {

@@ -5,7 +5,8 @@ in simulation) and stays the caller's: :meth:`CanDriveClient.close` stops the re
 shuts the bus down afterwards. Frames are decoded with :mod:`onboard.protocols.odrive_can`
 (the one copy of the layout). Reception never raises: unknown and malformed frames are counted.
 Commands return False (and count) when the bus refuses a frame; a command that must not reach
-the wire (non-finite torque, unconfigured node) raises :class:`~onboard.errors.CommandError`.
+the wire (non-finite torque, unconfigured node) raises
+:class:`~onboard.support.errors.CommandError`.
 Error frames are never decoded as data: they feed the bus health (:meth:`bus_health`; a
 bus-off is ``DriveFault.BUS_OFF`` on every node). An encoder sample is stamped when the frame
 reached the interface where the interface says so (``msg.timestamp``: the kernel's reception
@@ -41,9 +42,9 @@ from onboard.drivers.drive_types import (
     DriveSnapshot,
 )
 from onboard.drivers.rate import RateEstimator
-from onboard.errors import CommandError, DeviceError
 from onboard.protocols import odrive_can as oc
 from onboard.protocols.can_error_frame import BusState
+from onboard.support.errors import CommandError, DeviceError
 
 LOG = logging.getLogger(__name__)
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from enum import IntFlag
 from typing import NamedTuple
 
-from onboard.errors import ConfigError
 from onboard.protocols.odrive_can import MAX_NODE_ID, AxisError, AxisState, ProcedureResult
+from onboard.support.errors import ConfigError
 
 TURN_RAD = 2.0 * math.pi
 DEFAULT_CONTROL_PERIOD_S = 1.0 / 500.0

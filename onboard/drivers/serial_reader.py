@@ -21,7 +21,7 @@ from typing import Protocol, Self
 
 import serial
 
-from onboard.errors import DeviceError
+from onboard.support.errors import DeviceError
 
 LOG = logging.getLogger(__name__)
 

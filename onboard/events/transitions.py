@@ -34,12 +34,13 @@ SERVICE_STOPPING = Cause("service stopping", SEVERITY_INFO)
 
 
 def failsafe(reason: str) -> Cause:
-    """A vehicle failsafe (``onboard.safety``, drive loss, a watchdog's disarm request)."""
+    """A vehicle failsafe (``onboard.failsafes.checks``, drive loss, a watchdog's disarm
+    request)."""
     return Cause(f"failsafe: {reason}", SEVERITY_CRITICAL)
 
 
 def ekf_failsafe(reason: str) -> Cause:
-    """The estimator failsafe (``onboard.estimator_failsafe``)."""
+    """The estimator failsafe (``onboard.failsafes.estimator``)."""
     return Cause(f"EKF failsafe: {reason}", SEVERITY_CRITICAL)
 
 

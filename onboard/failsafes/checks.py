@@ -103,7 +103,7 @@ class Action(Enum):
     """What a failsafe asks the vehicle to do."""
 
     HOLD = "HOLD"
-    BRAKE = "BRAKE"  # HOLD now, disarm once stopped (onboard.drive_loss)
+    BRAKE = "BRAKE"  # HOLD now, disarm once stopped (onboard.failsafes.drive_loss)
     DISARM = "DISARM"
 
 

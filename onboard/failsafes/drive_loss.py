@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from enum import Enum
 
-from onboard.safety import SafetyConfig
+from onboard.failsafes.checks import SafetyConfig
 
 
 class Verdict(Enum):

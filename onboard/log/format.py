@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from onboard.errors import SpherePilotError
+from onboard.support.errors import SpherePilotError
 
 FILE_MAGIC = b"SPLOG01\n"
 BLOCK_MAGIC = b"SPBK"

@@ -25,7 +25,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from onboard.fileio import fsync_dir
 from onboard.log.format import (
     MAX_PAYLOAD_BYTES,
     Column,
@@ -34,6 +33,7 @@ from onboard.log.format import (
     encode_header,
     make_columns,
 )
+from onboard.support.fileio import fsync_dir
 
 _STOP = None
 

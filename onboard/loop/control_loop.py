@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from onboard.clock import Clock
+from onboard.loop.clock import Clock
 from onboard.params import Param
 
 STATS_WINDOW = 2048  # ticks kept for the percentiles

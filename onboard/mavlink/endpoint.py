@@ -20,7 +20,6 @@ from functools import partial
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from onboard.errors import ConfigError
 from onboard.mavlink import telemetry as tm
 from onboard.mavlink.commands import CommandService
 from onboard.mavlink.heartbeat import HeartbeatService
@@ -32,6 +31,7 @@ from onboard.mavlink.signing_store import SAVE_EVERY_S, TimestampStore
 from onboard.mavlink.statustext import SEVERITY_WARNING, StatusTextQueue, Throttle
 from onboard.mavlink.vehicle_api import CommandOutcome, VehicleCommands
 from onboard.params import ParamStore
+from onboard.support.errors import ConfigError
 
 log = logging.getLogger(__name__)
 

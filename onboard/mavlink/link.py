@@ -25,7 +25,7 @@ from typing import Any, Protocol
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-from onboard.errors import ConfigError, DeviceError
+from onboard.support.errors import ConfigError, DeviceError
 
 COMPONENT_ID = mavlink2.MAV_COMP_ID_AUTOPILOT1
 MAX_RESYNCS_PER_DATAGRAM = 16

@@ -39,7 +39,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from onboard.errors import ConfigError
+from onboard.support.errors import ConfigError
 
 log = logging.getLogger(__name__)
 EPOCH_2015_S = 1_420_070_400

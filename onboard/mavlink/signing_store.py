@@ -19,8 +19,8 @@ import logging
 import threading
 from pathlib import Path
 
-from onboard.fileio import write_atomically
 from onboard.mavlink.signing import TICKS_PER_S
+from onboard.support.fileio import write_atomically
 
 log = logging.getLogger(__name__)
 

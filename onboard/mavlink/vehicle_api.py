@@ -142,7 +142,8 @@ class VehicleCommands(Protocol):
     def mission(self) -> Mission: ...
 
     def inject_failure(self, unit: float, kind: float, instance: float) -> CommandOutcome:
-        """MAV_CMD_INJECT_FAILURE into the estimator's inputs (:mod:`onboard.failure_injection`)."""
+        """MAV_CMD_INJECT_FAILURE into the estimator's inputs
+        (:mod:`onboard.sensors.failure_injection`)."""
         ...
 
     def gcs_heartbeat(self, wall_time_s: float) -> None:

@@ -10,11 +10,11 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from onboard.config import Mounting
 from onboard.estimation import PlanarEstimator
-from onboard.geo import GeoOrigin
 from onboard.protocols.nmea import Gga, Gst, Vtg
 from onboard.protocols.xbus import ImuSample
+from onboard.sensors.geo import GeoOrigin
+from onboard.setup.config import Mounting
 
 # sigma of a fix by GGA quality when no GST came with it (m): none, single, DGPS, -, RTK fixed,
 # RTK float

@@ -12,8 +12,8 @@ import math
 
 from onboard.drivers import ImuReader, RtkReader
 from onboard.drivers.drive_types import DriveSnapshot
-from onboard.failure_injection import FailureInjector
-from onboard.sensor_inputs import SensorInputs
+from onboard.sensors.failure_injection import FailureInjector
+from onboard.sensors.inputs import SensorInputs
 
 
 class SensorReadout:

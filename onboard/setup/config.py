@@ -1,6 +1,6 @@
 """The onboard service's configuration file (TOML), validated with one-line errors.
 
-    [devices]            # see onboard.devices (CAN bus, drive nodes, IMU and RTK ports)
+    [devices]            # see onboard.setup.devices (CAN bus, drive nodes, IMU and RTK ports)
     [mavlink]
     urls = ["udpout:127.0.0.1:14550"]   # pymavlink URLs; loopback unless you say otherwise
     sysid = 1
@@ -39,8 +39,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from onboard.errors import ConfigError
-from onboard.geo import GeoOrigin
+from onboard.sensors.geo import GeoOrigin
+from onboard.support.errors import ConfigError
 
 DEFAULT_MAVLINK_URL = "udpout:127.0.0.1:14550"
 SIGNING_TIMESTAMP_FILE = "signing-timestamp"

@@ -18,7 +18,7 @@ Configuration file (TOML; other top-level tables belong to other parts and are i
     baud = 115200
 
 Each of ``can``, ``imu`` and ``rtk`` may be left out (that device is then not configured).
-Errors are :class:`~onboard.errors.ConfigError` with one line naming the file and the key.
+Errors are :class:`~onboard.support.errors.ConfigError` with one line naming the file and the key.
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from onboard.errors import ConfigError
 from onboard.protocols.odrive_can import MAX_NODE_ID
+from onboard.support.errors import ConfigError
 
 DEFAULT_BITRATE = 1_000_000
 DEFAULT_IMU_BAUD = 921600
@@ -81,7 +81,9 @@ class DeviceConfig:
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{where} is not valid TOML: {exc}; fix the file") from None
         if "devices" not in doc:
-            raise ConfigError(f"{where} has no [devices] table; add one (see onboard.devices)")
+            raise ConfigError(
+                f"{where} has no [devices] table; add one (see onboard.setup.devices)"
+            )
         return _devices(_table(doc["devices"], "devices", where), where)
 
     @classmethod

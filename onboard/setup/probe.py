@@ -19,13 +19,13 @@ import time
 from contextlib import ExitStack
 from typing import Any
 
-from onboard.devices import DeviceConfig
 from onboard.drivers.can_bus_health import interface_name
 from onboard.drivers.can_drive import CanDriveClient, open_can_bus
 from onboard.drivers.drive_types import DriveClientConfig, DriveSnapshot
 from onboard.drivers.imu import ImuReader, ImuSnapshot
 from onboard.drivers.rtk import RtkReader, RtkSnapshot
-from onboard.errors import DeviceError
+from onboard.setup.devices import DeviceConfig
+from onboard.support.errors import DeviceError
 
 LOCKSTEP_NOTE = ("lockstep simulator: it sends encoders, IMU and RTK only when a torque "
                  "command steps the plant, and probe sends none, so it sees nothing; probe "

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from onboard.geo import GeoOrigin
 from onboard.protocols import nmea
 from onboard.protocols.nmea import FixQuality
+from onboard.sensors.geo import GeoOrigin
 from sim_bridge.emulators.motion import MotionHistory
 from sim_bridge.emulators.noise import GaussMarkov, NormalSource
 from sim_bridge.emulators.windows import Window, inside

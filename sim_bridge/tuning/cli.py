@@ -115,7 +115,7 @@ class _FailedError(Exception):
 
 def tune_command(args: argparse.Namespace) -> int:
     """The ``tune`` handler: 0 done, 1 failed (one line), 2 bad usage (raised as ValueError)."""
-    from onboard.errors import ConfigError
+    from onboard.support.errors import ConfigError
 
     _check(args)
     try:

@@ -38,8 +38,8 @@ from typing import Any, cast
 from ground.analysis.metrics import EXPERIMENTS
 from onboard.control.base import Controller, Diagnostics
 from onboard.control.registry import make_controller
-from onboard.errors import ConfigError
 from onboard.msgs import PlanarState, Reference
+from onboard.support.errors import ConfigError
 from sim_bridge.desk import DeskSetup, run_experiment
 from sim_bridge.robustness_sampling import Sample, draw_samples
 from sim_bridge.tuning.space import Space

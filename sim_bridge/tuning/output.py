@@ -22,8 +22,8 @@ from typing import Any
 from onboard.control.faihsmc import FaiHsmcVariant
 from onboard.control.gains_file import GainsFile
 from onboard.control.params import controller_params, params_from_settings
-from onboard.errors import ConfigError
 from onboard.params import ParamStore, format_value
+from onboard.support.errors import ConfigError
 from sim_bridge.tuning.cost import TERMS
 from sim_bridge.tuning.driver import TuneResult
 from sim_bridge.tuning.space import ALPHA_INTEGER_FROM, Space

@@ -1,9 +1,9 @@
 """Sensor faults while driving at 1 m/s in GUIDED: IMU dropout, RTK outage, RTK position jump.
 
-The safety design has no IMU or RTK failsafe while armed (``onboard.safety``: drives, estimator
-divergence, speed, lean, GCS): the estimator dead-reckons on the encoder (rolling) and what is
-left, flags the sensor (``imu_ok``/``rtk_ok``, SYS_STATUS health) and only a DIVERGED filter
-disarms. Errors are the estimate against the simulator's ground truth.
+The safety design has no IMU or RTK failsafe while armed (``onboard.failsafes.checks``: drives,
+estimator divergence, speed, lean, GCS): the estimator dead-reckons on the encoder (rolling)
+and what is left, flags the sensor (``imu_ok``/``rtk_ok``, SYS_STATUS health) and only a
+DIVERGED filter disarms. Errors are the estimate against the simulator's ground truth.
 """
 
 from __future__ import annotations

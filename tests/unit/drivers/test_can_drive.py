@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 
 from onboard.drivers.can_drive import CanDriveClient, open_can_bus
 from onboard.drivers.drive_types import DriveClientConfig, DriveFault
-from onboard.errors import CommandError, ConfigError, DeviceError
 from onboard.protocols import odrive_can as oc
+from onboard.support.errors import CommandError, ConfigError, DeviceError
 
 Wait = Callable[..., None]
 

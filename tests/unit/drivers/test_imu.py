@@ -9,8 +9,8 @@ from typing import Any
 import pytest
 
 from onboard.drivers.imu import ImuReader, pitch_rad
-from onboard.errors import DeviceError
 from onboard.protocols.xbus import EulerAngles, ImuSample, Quaternion, Vector3, encode_mtdata2
+from onboard.support.errors import DeviceError
 
 Wait = Callable[..., None]
 

@@ -9,8 +9,8 @@ from typing import Any
 import pytest
 
 from onboard.drivers.rtk import RtkReader
-from onboard.errors import DeviceError
 from onboard.protocols.nmea import FixQuality, Gga, Gst, Vtg, encode
+from onboard.support.errors import DeviceError
 
 Wait = Callable[..., None]
 

@@ -16,9 +16,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from onboard.config import VehicleConfig
-from onboard.devices import DeviceConfig
-from onboard.errors import ConfigError
+from onboard.setup.config import VehicleConfig
+from onboard.setup.devices import DeviceConfig
+from onboard.support.errors import ConfigError
 
 FUZZ = settings(max_examples=250, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,

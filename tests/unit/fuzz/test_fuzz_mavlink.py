@@ -30,12 +30,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from onboard.config import VehicleConfig
 from onboard.drivers import CanDriveClient, DriveClientConfig
 from onboard.estimation import EstimatorParams, PlanarEstimator
 from onboard.mavlink import MavlinkEndpoint
 from onboard.mavlink.signing import Check, SigningConfig, SigningState, wall_ticks
 from onboard.service import all_params
+from onboard.setup.config import VehicleConfig
 from onboard.vehicle import Devices, Vehicle
 
 M = mavlink2

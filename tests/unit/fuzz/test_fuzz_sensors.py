@@ -25,16 +25,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from onboard.config import VehicleConfig
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkReader
 from onboard.drivers.serial_reader import SerialReader
-from onboard.errors import CommandError
 from onboard.estimation import PlanarEstimator
 from onboard.estimation.params import estimator_params_from_store
 from onboard.protocols import nmea, xbus
 from onboard.protocols import odrive_can as oc
 from onboard.protocols.errors import EncodeError
 from onboard.service import all_params
+from onboard.setup.config import VehicleConfig
+from onboard.support.errors import CommandError
 from onboard.vehicle import Devices, Vehicle
 
 FUZZ = settings(max_examples=200, deadline=None,

@@ -11,9 +11,9 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from onboard.errors import ConfigError
 from onboard.mavlink import MavlinkEndpoint
 from onboard.mavlink.link import new_parser, parse_datagram
+from onboard.support.errors import ConfigError
 
 M = mavlink2
 

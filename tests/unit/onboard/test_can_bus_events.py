@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from onboard.can_bus_events import CRITICAL, NOTICE, WARNING, CanBusEvents
 from onboard.drivers.can_bus_health import CanBusHealth
+from onboard.events.can_bus_events import CRITICAL, NOTICE, WARNING, CanBusEvents
 from onboard.protocols.can_error_frame import BusState
 
 

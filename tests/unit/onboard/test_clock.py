@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from onboard.clock import LockstepClock, WallClock
+from onboard.loop.clock import LockstepClock, WallClock
 
 
 def test_given_a_fake_time_when_on_schedule_then_ticks_are_period_apart() -> None:
@@ -50,7 +50,7 @@ def test_given_lockstep_then_each_tick_waits_for_the_simulator() -> None:
 
 def test_given_a_realtime_request_then_it_reports_what_it_got() -> None:
     """In a child process: a granted SCHED_FIFO must not leak into the test runner."""
-    code = "from onboard.clock import try_realtime_scheduling as t; print(t())"
+    code = "from onboard.loop.clock import try_realtime_scheduling as t; print(t())"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=30, check=True)
     assert "SCHED_FIFO" in done.stdout and "memory" in done.stdout

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from onboard.clock import LockstepClock
+from onboard.loop.clock import LockstepClock
 
 
 def test_given_lost_answers_then_it_ticks_on_until_the_loss_budget_is_spent() -> None:

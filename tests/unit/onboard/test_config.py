@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from onboard.config import VehicleConfig
-from onboard.errors import ConfigError
+from onboard.setup.config import VehicleConfig
+from onboard.support.errors import ConfigError
 
 DEPLOY = Path(__file__).resolve().parents[3] / "deploy" / "onboard.toml"
 

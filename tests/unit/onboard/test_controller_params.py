@@ -21,9 +21,9 @@ from onboard.control.params import (
     settings_from_params,
 )
 from onboard.control.registry import CONTROLLER_NAMES
-from onboard.errors import ConfigError
 from onboard.msgs import PlanarState, Reference
 from onboard.params import ParamStore
+from onboard.support.errors import ConfigError
 
 GAINS = {
     "fai-hsmc": faihsmc.FaiHsmcGains, "ahsmc": ahsmc.AhsmcGains,

@@ -5,15 +5,15 @@ from __future__ import annotations
 from types import SimpleNamespace
 from typing import Any
 
-from onboard.config import VehicleConfig
-from onboard.device_watch import DeviceProbe, DevicesGone
 from onboard.drivers.can_bus_health import CanBusHealth
 from onboard.drivers.drive_types import DriveFault
 from onboard.estimation import EstimatorParams, PlanarEstimator
+from onboard.failsafes.device_watch import DeviceProbe, DevicesGone
 from onboard.mavlink import telemetry as tm
 from onboard.mavlink.vehicle_api import MAV_STATE_CRITICAL, SensorHealth, Telemetry, stale_safe
 from onboard.protocols.can_error_frame import BusState
 from onboard.service import all_params
+from onboard.setup.config import VehicleConfig
 from onboard.vehicle import TELEMETRY_STALE_S, Devices, Vehicle
 
 EXIT_S = 5.0

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from onboard.devices import CanConfig, DeviceConfig, SerialDeviceConfig
-from onboard.errors import ConfigError, SpherePilotError
+from onboard.setup.devices import CanConfig, DeviceConfig, SerialDeviceConfig
+from onboard.support.errors import ConfigError, SpherePilotError
 
 GOOD = """
 [loop]              # another part's table: ignored here

@@ -3,9 +3,9 @@ failsafe, and the windowed overrun judgement of the prearm check."""
 
 from __future__ import annotations
 
-from onboard.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
-from onboard.loop import OverrunWindow
-from onboard.safety import Action, Failsafes, SafetyConfig, VehicleHealth
+from onboard.failsafes.checks import Action, Failsafes, SafetyConfig, VehicleHealth
+from onboard.failsafes.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
+from onboard.loop.control_loop import OverrunWindow
 
 CONFIG = SafetyConfig(drive_recover_s=0.5, brake_max_s=3.0, brake_stop_m_s=0.1)
 GOOD = VehicleHealth((True, True), (True, True), (0, 0), True, False, False, 4, True,

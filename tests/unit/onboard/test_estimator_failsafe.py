@@ -7,7 +7,7 @@ import math
 import pytest
 
 from onboard.estimation import Estimate, EstimatorHealth
-from onboard.estimator_failsafe import (
+from onboard.failsafes.estimator import (
     RAW_IMU_MAX_AGE_S,
     STOPPED_HOLD_S,
     EkfFailsafeConfig,

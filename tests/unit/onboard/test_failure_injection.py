@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from onboard.failure_injection import WRONG_PITCH_RAD, FailureInjector
 from onboard.protocols.xbus import EulerAngles, ImuSample
+from onboard.sensors.failure_injection import WRONG_PITCH_RAD, FailureInjector
 
 GYRO, GPS, MOTOR = (mavlink2.FAILURE_UNIT_SENSOR_GYRO, mavlink2.FAILURE_UNIT_SENSOR_GPS,
                     mavlink2.FAILURE_UNIT_SYSTEM_MOTOR)  # fmt: skip

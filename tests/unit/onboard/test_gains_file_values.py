@@ -18,7 +18,7 @@ from onboard.control.gains_file import load_gains_file
 from onboard.control.registry import CONTROLLER_NAMES, make_controller
 from onboard.control.setting_check import setting_names
 from onboard.control.setting_table import GAIN_ROWS, ControllerConfigError
-from onboard.errors import ConfigError
+from onboard.support.errors import ConfigError
 from sim_bridge.tuning.output import onboard_params
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])

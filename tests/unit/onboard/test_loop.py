@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from onboard.clock import LockstepClock, WallClock
-from onboard.loop import ControlLoop, LoopTimer
+from onboard.loop.clock import LockstepClock, WallClock
+from onboard.loop.control_loop import ControlLoop, LoopTimer
 
 
 def test_given_a_fake_timer_then_periods_and_compute_are_measured() -> None:

@@ -3,9 +3,9 @@ and refuses structural parameters while armed."""
 
 from __future__ import annotations
 
+from onboard.failsafes.checks import Action, FailsafeEvent
 from onboard.mavlink.vehicle_api import ACCEPTED
 from onboard.modes import Mission, SpeedSegment
-from onboard.safety import Action, FailsafeEvent
 from tests.unit.onboard.test_vehicle import make_vehicle
 
 

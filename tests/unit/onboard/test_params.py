@@ -13,7 +13,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from onboard.errors import ConfigError
 from onboard.params import (
     Param,
     ParamDiff,
@@ -22,6 +21,7 @@ from onboard.params import (
     format_value,
     read_param_file,
 )
+from onboard.support.errors import ConfigError
 
 GAIN = Param("TST_GAIN", 1.5, 0.0, 20.0, "1/s", "a gain")
 MODE = Param("TST_MODE", 0, 0, 2, "", "an enum: 0 a, 1 b, 2 c", integer=True)

@@ -7,10 +7,10 @@ from typing import Any
 
 import pytest
 
-from onboard.config import Mounting
-from onboard.geo import GeoOrigin
 from onboard.protocols.nmea import Gga
-from onboard.sensor_inputs import ArrivalLag, SensorInputs
+from onboard.sensors.geo import GeoOrigin
+from onboard.sensors.inputs import ArrivalLag, SensorInputs
+from onboard.setup.config import Mounting
 
 
 def test_given_epochs_on_time_then_no_lag_and_a_late_one_shows_its_delay() -> None:

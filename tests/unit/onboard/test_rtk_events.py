@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import pytest
 
+from onboard.events.rtk_events import RtkEvents
 from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, SpeedSegment
 from onboard.msgs import PlanarState
-from onboard.rtk_events import RtkEvents
 
 AT_REST = PlanarState(0.0, 0.0, 0.0, 0.0)
 

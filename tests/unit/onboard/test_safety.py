@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 
-from onboard.safety import (
+from onboard.failsafes.checks import (
     Action,
     Failsafes,
     LoopWatchdog,

@@ -9,11 +9,11 @@ from pathlib import Path
 import pytest
 
 from onboard.cli import main
-from onboard.config import VehicleConfig
-from onboard.devices import DeviceConfig
-from onboard.errors import ConfigError
 from onboard.mavlink.signing import read_key_file
 from onboard.service import ServiceOptions, signing_setup
+from onboard.setup.config import VehicleConfig
+from onboard.setup.devices import DeviceConfig
+from onboard.support.errors import ConfigError
 
 KEY = hashlib.sha256(b"k").digest()
 

@@ -8,7 +8,6 @@ from typing import Any
 
 import pytest
 
-from onboard.config import VehicleConfig
 from onboard.drivers.can_bus_health import CanBusHealth
 from onboard.drivers.drive_types import DriveFault
 from onboard.estimation import EstimatorParams, PlanarEstimator
@@ -16,6 +15,7 @@ from onboard.mavlink.vehicle_api import ACCEPTED, DENIED, FAILED
 from onboard.modes import Mission, SpeedSegment
 from onboard.protocols.can_error_frame import BusState
 from onboard.service import all_params
+from onboard.setup.config import VehicleConfig
 from onboard.vehicle import Devices, Vehicle
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from onboard.fileio import write_atomically
+from onboard.support.fileio import write_atomically
 from sim_bridge.bridge import BridgeConfig
 
 

@@ -9,8 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from onboard.geo import GeoOrigin
 from onboard.protocols import nmea
+from onboard.sensors.geo import GeoOrigin
 from sim_bridge.emulators.motion import MotionHistory
 from sim_bridge.emulators.rtk import FixWindow, Jump, RtkConfig, RtkEmulator
 from sim_bridge.emulators.windows import Window

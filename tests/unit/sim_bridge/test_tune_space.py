@@ -15,8 +15,8 @@ from onboard.control.params import (
     settings_from_params,
 )
 from onboard.control.registry import CONTROLLER_NAMES, make_controller
-from onboard.errors import ConfigError
 from onboard.params import ParamStore
+from onboard.support.errors import ConfigError
 from sim_bridge.tuning.cost import Evaluation
 from sim_bridge.tuning.driver import Record, TuneResult, initial_population, population_size
 from sim_bridge.tuning.output import gains_toml, onboard_params
