@@ -36,19 +36,15 @@ from onboard.failsafes.checks import (
 from onboard.failsafes.drive_axis_watch import DriveAxisWatch
 from onboard.failsafes.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
 from onboard.failsafes.estimator import EstimatorFailsafe, RawSensors, ekf_failsafe_config
-from onboard.mavlink.estimator_status import estimator_status
 from onboard.mavlink.vehicle_api import (
     ACCEPTED,
     DENIED,
     FAILED,
-    MAV_STATE_ACTIVE,
-    MAV_STATE_CRITICAL,
-    MAV_STATE_STANDBY,
     CommandOutcome,
-    SensorHealth,
     Telemetry,
     stale_safe,
 )
+from onboard.mavlink.vehicle_state import VehicleState, encode_disarmed, encode_telemetry
 from onboard.model import NominalModel
 from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
 from onboard.msgs import Reference
@@ -62,7 +58,6 @@ from onboard.support.errors import CommandError, SpherePilotError
 
 log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
-GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
 # a lost, not failed, drive (bus-off included: it may come back; the drive-loss brake decides)
 _SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT | DriveFault.BUS_OFF
 TELEMETRY_HZ = 50.0
@@ -243,7 +238,8 @@ class Vehicle:
             self.log_row(t_s, self._torque_nm, self._reference, self._diagnostics)
         self._ticks += 1
         if self._ticks % self._telemetry_every == 0:
-            self._telemetry = self._build_telemetry(health, snaps)
+            self._telemetry = encode_telemetry(self._state(health, snaps), self._telemetry,
+                                               self.config.origin)
             for severity, text in self._can_events.update(drives.bus_health()):
                 self._statustext(severity, text)
         if self._ticks % self._bus_poll_every == 0:
@@ -385,7 +381,7 @@ class Vehicle:
         self.ekf_failsafe.reset()
         self._drive_loss.reset()
         self._torque_nm = 0.0
-        self._telemetry = replace(self._telemetry, armed=False, system_status=MAV_STATE_STANDBY)
+        self._telemetry = encode_disarmed(self._telemetry)
         # IDLE cuts the motor; the tick sends 0 N m every period from now on. No extra torque
         # command here: on the simulator's lockstep clock each one is a period (it put the
         # simulator a period ahead of the vehicle at every disarm).
@@ -499,61 +495,34 @@ class Vehicle:
         return self._telemetry
 
     # --- telemetry --------------------------------------------------------------------------
-    def _build_telemetry(self, health: VehicleHealth, snaps: list[DriveSnapshot]) -> Telemetry:
-        est = self.estimator.estimate()
-        origin = self.config.origin
-        lat, lon = origin.to_lat_lon(*origin.to_north_east(est.x_m if est.health.ready else 0.0,
-                                                           0.0))
+    def _state(self, health: VehicleHealth, snaps: list[DriveSnapshot]) -> VehicleState:
+        """This tick's state for the MAVLink side (:mod:`onboard.mavlink.vehicle_state`)."""
         fix = self.devices.rtk.latest() if self.devices.rtk is not None else None
-        gga = fix.gga if fix is not None else None
         nodes = self.devices.nodes
         drive = (snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes
                  else self.devices.drives.snapshot(LONG_AXIS_NODE))
-        status = MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
-        if health.estimator_diverged or not all(health.drives_healthy) or self.ekf_failsafe.engaged:
-            status = MAV_STATE_CRITICAL if self.armed else status
-        imu_snap = self.devices.imu.snapshot() if self.devices.imu is not None else None
-        sensors = SensorHealth(
-            imu_present=imu_snap is not None and imu_snap.found,
-            imu_healthy=imu_snap is not None and imu_snap.healthy,
-            gps_present=gga is not None,
-            gps_healthy=health.rtk_fix_quality >= self.failsafes.config.rtk_fix_min,
-            motors_present=all(health.drives_found),
-            motors_healthy=all(health.drives_healthy) and not any(health.drive_errors),
-            estimator_healthy=(est.health.ready and not est.health.diverged
-                               and not self.ekf_failsafe.engaged),
-            prearm_ok=not prearm_failures(health, self.failsafes.config),
-        )
-        return replace(
-            self._telemetry,
+        return VehicleState(
             time_s=self._t_s,
             armed=self.armed,
             custom_mode=self.mode.number,
-            system_status=status,
-            mission_items=2 * len(self.auto.mission.segments),
+            mission_segments=len(self.auto.mission.segments),
             mission_run=self.auto.runs,
             mission_segment=self.auto.current,
-            x_m=_finite_or(est.x_m, 0.0),
-            vx_m_s=_finite_or(est.xd_m_s, 0.0),
-            phi_rad=_finite_or(est.phi_rad, 0.0),
-            phid_rad_s=_finite_or(est.phid_rad_s, 0.0),
-            lat_deg=lat,
-            lon_deg=lon,
-            alt_m=origin.altitude_msl_m,
-            gps_fix_type=GPS_FIX_BY_QUALITY.get(health.rtk_fix_quality, 0),
-            gps_satellites=(gga.satellites or 0) if gga is not None else 0,
-            gps_hdop=(gga.hdop or 0.0) if gga is not None else 0.0,
-            battery_voltage_v=drive.bus_voltage_v if drive.bus_voltage_v is not None else math.nan,
-            battery_current_a=drive.bus_current_a if drive.bus_current_a is not None else math.nan,
+            health=health,
+            prearm_ok=not prearm_failures(health, self.failsafes.config),
+            rtk_fix_min=self.failsafes.config.rtk_fix_min,
+            estimate=self.estimator.estimate(),
+            estimator_stats=self.estimator.stats(),
+            estimator_params=self.estimator.params,
+            ekf_failsafe_engaged=self.ekf_failsafe.engaged,
+            imu=self.devices.imu.snapshot() if self.devices.imu is not None else None,
+            gga=fix.gga if fix is not None else None,
+            drive=drive,
             torque_nm=self._torque_nm,
-            reference_x_m=self._reference.x_m,
-            reference_v_m_s=self._reference.xd_m_s,
+            reference=self._reference,
             reference_phi_rad=self._balance.balance_angle_rad(self._reference.xd_m_s),
-            sensors=sensors,
-            estimator=estimator_status(est, self.estimator.stats(), self.estimator.params,
-                                       self.ekf_failsafe.engaged),
             controller=self.controller.name,
-            diagnostics=tuple((k[:10], v) for k, v in self._diagnostics.items()),
+            diagnostics=self._diagnostics,
         )
 
     def publish_loop_stats(self, period_p99_us: float, overruns: int, load_pct: float) -> None:
@@ -577,7 +546,3 @@ def _usable(health: EstimatorHealth) -> bool:
     """An estimate the modes and the controller may use: ``ready`` gates ARMING; once armed a
     passing inconsistency (flight over a ramp) must not freeze the reference."""
     return health.initialised and health.encoder_calibrated and not health.diverged
-
-
-def _finite_or(value: float, default: float) -> float:
-    return value if math.isfinite(value) else default
