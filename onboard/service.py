@@ -26,7 +26,7 @@ from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkRea
 from onboard.drivers.io_poller import IoPoller
 from onboard.estimation import PlanarEstimator
 from onboard.estimation.params import estimator_params, estimator_params_from_store
-from onboard.failsafes.checks import SAFETY_PARAMS, LoopWatchdog
+from onboard.failsafes.checks import SAFETY_PARAMS
 from onboard.failsafes.device_watch import (
     DEVICE_WATCH_PARAMS,
     DevicesGone,
@@ -34,6 +34,7 @@ from onboard.failsafes.device_watch import (
     device_probes,
 )
 from onboard.failsafes.estimator import EKF_FAILSAFE_PARAMS
+from onboard.failsafes.loop_watchdog import LoopWatchdog
 from onboard.log import LogWriter
 from onboard.log.recording import LOG_PARAMS, WINDOW_S, ArmedRecording
 from onboard.loop.clock import Clock, LockstepClock, WallClock, try_realtime_scheduling

@@ -1,20 +1,18 @@
-"""Arming checks, failsafes, setpoint limits and the loop watchdog.
+"""Arming checks, the vehicle's failsafes and setpoint limits: pure decisions
+(``prearm_failures``, ``Failsafes.evaluate``, ``check_speed_setpoint``).
 
-Pure decisions (``prearm_failures``, ``Failsafes.evaluate``, ``check_speed_setpoint``) plus one
-small thread (:class:`LoopWatchdog`) that stops the motor if the loop itself stalls. Link
-timeouts use wall-clock time (a link is real even when the vehicle runs in lockstep); physics
-limits use the vehicle's state.
+Link timeouts use wall-clock time (a link is real even when the vehicle runs in lockstep; the
+GCS-loss failsafe is :mod:`onboard.failsafes.gcs_loss`); physics limits use the vehicle's state.
+The loop's own stall is :mod:`onboard.failsafes.loop_watchdog`'s.
 """
 
 from __future__ import annotations
 
 import math
-import threading
-import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
+from onboard.failsafes.gcs_loss import GCS_LOSS_PARAMS, GcsLossFailsafe
 from onboard.params import Param, ParamStore
 
 
@@ -40,10 +38,7 @@ SAFETY_PARAMS = (
           "faster robot is put in HOLD"),
     Param("LEAN_MAX", 75.0, 10.0, 120.0, "deg", "Pendulum angle beyond which the robot is put "
           "in HOLD"),
-    Param("FS_GCS_ENABLE", 1.0, 0.0, 1.0, "", "GCS failsafe: 0 off, 1 HOLD when the GCS "
-          "heartbeat is lost", integer=True),
-    Param("FS_GCS_TIMEOUT", 5.0, 1.0, 120.0, "s", "GCS heartbeat silence that triggers the "
-          "GCS failsafe"),
+    *GCS_LOSS_PARAMS,
     Param("ARM_RTK_MIN", 4.0, 0.0, 5.0, "", "Lowest GGA fix quality that allows arming "
           "(4 RTK fixed, 5 float, 1 single, 0 none)", integer=True),
     # Device timeouts (vehicle time). The ODrive's own watchdog idles the motor 100 ms after
@@ -145,7 +140,7 @@ class Failsafes:
 
     def __init__(self, config: SafetyConfig) -> None:
         self.config = config
-        self._gcs_latched = False
+        self._gcs_loss = GcsLossFailsafe()
 
     def evaluate(
         self,
@@ -180,13 +175,8 @@ class Failsafes:
             return FailsafeEvent(
                 Action.HOLD, f"lean {math.degrees(abs(lean_rad)):.0f} deg over LEAN_MAX"
             )
-        if c.gcs_failsafe_enabled and gcs_silence_s is not None:
-            if gcs_silence_s > c.gcs_timeout_s:
-                if not self._gcs_latched and not in_hold:
-                    self._gcs_latched = True
-                    return FailsafeEvent(Action.HOLD, "GCS heartbeat lost")
-            else:
-                self._gcs_latched = False
+        if c.gcs_failsafe_enabled and self._gcs_loss.due(gcs_silence_s, c.gcs_timeout_s, in_hold):
+            return FailsafeEvent(Action.HOLD, GcsLossFailsafe.REASON)
         return None
 
 
@@ -197,57 +187,3 @@ def check_speed_setpoint(speed_m_s: float, config: SafetyConfig) -> str | None:
     if abs(speed_m_s) > config.speed_max_m_s:
         return f"speed {speed_m_s:g} m/s beyond SPD_MAX {config.speed_max_m_s:g} m/s"
     return None
-
-
-class LoopWatchdog:
-    """A thread independent of the loop: if ``kick`` is not called for ``stall_s`` of wall
-    time while armed, ``on_stall`` runs once (it must stop the motor on its own)."""
-
-    def __init__(
-        self,
-        stall_s: float,
-        on_stall: Callable[[float], None],
-        time_fn: Callable[[], float] = time.monotonic,
-    ) -> None:
-        self._stall_s = stall_s
-        self._on_stall = on_stall
-        self._time_fn = time_fn
-        self._last_kick = time_fn()
-        self._armed = False
-        self._fired = False
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="loop-watchdog", daemon=True)
-
-    def start(self) -> LoopWatchdog:
-        self._thread.start()
-        return self
-
-    def kick(self, armed: bool) -> None:
-        """Called by the loop every tick."""
-        self._last_kick = self._time_fn()
-        self._armed = armed
-        if not armed:
-            self._fired = False
-
-    @property
-    def fired(self) -> bool:
-        return self._fired
-
-    def check(self) -> bool:
-        """One watchdog decision (the thread calls it; tests may too)."""
-        silence = self._time_fn() - self._last_kick
-        if self._armed and not self._fired and silence > self._stall_s:
-            self._fired = True
-            self._on_stall(silence)
-            return True
-        return False
-
-    def _run(self) -> None:
-        period = min(0.02, self._stall_s / 5.0)
-        while not self._stop.wait(period):
-            self.check()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=1.0)

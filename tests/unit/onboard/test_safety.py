@@ -8,12 +8,12 @@ import time
 from onboard.failsafes.checks import (
     Action,
     Failsafes,
-    LoopWatchdog,
     SafetyConfig,
     VehicleHealth,
     check_speed_setpoint,
     prearm_failures,
 )
+from onboard.failsafes.loop_watchdog import LoopWatchdog
 
 CONFIG = SafetyConfig()
 GOOD = VehicleHealth((True, True), (True, True), (0, 0), True, False, False, 4, True)
