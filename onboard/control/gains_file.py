@@ -6,9 +6,11 @@
     k1 = 0.8
     [variant]                    # F-AIHSMC only: variant fields, e.g. fractional = "oustaloup"
 
-Written by ``spherepilot-sim tune``; read by ``experiment --gains FILE``, ``compare``,
-``ablate`` and ``tune --convert`` (to an onboard parameter file). Every value is checked when the
-file is read, against the range of its onboard parameter
+Written by ``spherepilot-sim tune``; read by ``spherepilot-sim experiment --gains FILE``,
+``ablate --gains FILE``, the desk studies and ``make results`` from a gains directory
+(``--gains-dir``, ``docs/gains/<controller>.toml``), and by ``tune --convert``, which turns it
+into an onboard parameter file (how ``spherepilot-gcs demo --gains`` flies it). Every value
+is checked when the file is read, against the range of its onboard parameter
 (:func:`onboard.control.setting_check.checked_settings`): a string, an array, a table or a
 boolean where a number belongs, NaN, an infinity or an out-of-range number is refused with one
 line naming the file, the setting, the value and the allowed range.

@@ -38,15 +38,13 @@ from onboard.params import Param, ParamStore
 from onboard.support.errors import ConfigError
 
 CTL_TYPE = "CTL_TYPE"
-CTL_TYPES: tuple[str, ...] = ("fai-hsmc", "ahsmc", "hsmc", "pid")  # value -> name; never reorder
+CTL_TYPES = CONTROLLER_NAMES  # CTL_TYPE value -> controller name (the registry's order)
 __all__ = ["CTL_TYPE", "CTL_TYPES", "PREFIXES", "controller_params", "make_controller_from_params",
            "param_fields", "params_from_settings", "preset_params", "settings_from_params"]
 
 
 def controller_params() -> list[Param]:
     """``CTL_TYPE`` and every controller's parameters, defaults from the "default" presets."""
-    if CTL_TYPES != CONTROLLER_NAMES:
-        raise RuntimeError(f"CTL_TYPES {CTL_TYPES} disagree with the registry {CONTROLLER_NAMES}")
     check_coverage()
     out = [
         Param(CTL_TYPE, 0, 0, len(CTL_TYPES) - 1, "", "controller: " + enum_doc(CTL_TYPES),

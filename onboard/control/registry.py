@@ -16,10 +16,11 @@ from onboard.control import ahsmc, faihsmc, hsmc, pid
 from onboard.control.base import Controller
 from onboard.control.setting_check import checked_settings
 from onboard.control.setting_check import setting_names as checked_setting_names
-from onboard.control.setting_table import CONTROLLERS, ControllerConfigError
+from onboard.control.setting_table import ControllerConfigError
 from onboard.model import BYQ_GS, NominalModel, RobotParams
 
-CONTROLLER_NAMES = CONTROLLERS
+CONTROLLER_NAMES: tuple[str, ...] = ("fai-hsmc", "ahsmc", "hsmc", "pid")
+"""Every controller, in ``CTL_TYPE`` order (:mod:`onboard.control.params`): never reorder."""
 _BASELINES: dict[str, tuple[Any, Mapping[str, Any]]] = {
     "hsmc": (hsmc.Hsmc, hsmc.PRESETS),
     "ahsmc": (ahsmc.Ahsmc, ahsmc.PRESETS),

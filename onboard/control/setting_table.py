@@ -33,7 +33,6 @@ from onboard.fractional.cfe import MAX_CFE_ORDER
 from onboard.params import Param
 from onboard.support.errors import ConfigError
 
-CONTROLLERS: tuple[str, ...] = ("fai-hsmc", "ahsmc", "hsmc", "pid")
 PREFIXES: Mapping[str, str] = {
     "fai-hsmc": "FAI_", "ahsmc": "AHSMC_", "hsmc": "HSMC_", "pid": "PID_",
 }
@@ -191,7 +190,7 @@ def known_controller(controller: str) -> str:
     """``controller`` itself, or ControllerConfigError listing the controllers."""
     if controller not in PREFIXES:
         raise ControllerConfigError(
-            f"unknown controller {controller!r}: choose from {', '.join(CONTROLLERS)}"
+            f"unknown controller {controller!r}: choose from {', '.join(PREFIXES)}"
         )
     return controller
 
