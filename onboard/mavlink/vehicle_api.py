@@ -1,4 +1,5 @@
-"""The contract between the MAVLink endpoint and the vehicle (the composition root).
+"""The contract between the MAVLink endpoint and the vehicle (:mod:`onboard.vehicle`; both are
+built and wired by :mod:`onboard.service`, the composition root).
 
 The endpoint never reaches into the loop: it reads a frozen :class:`Telemetry` snapshot that the
 loop publishes each tick, and asks for changes through :class:`VehicleCommands`, which answer
