@@ -20,22 +20,14 @@ from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
 from onboard.drivers.drive_types import DriveFault, DriveSnapshot
-from onboard.estimation import Estimate, EstimatorHealth, PlanarEstimator
+from onboard.estimation import EstimatorHealth, PlanarEstimator
 from onboard.events import transitions
 from onboard.events.can_bus_events import CanBusEvents
 from onboard.events.rtk_events import RtkEvents
-from onboard.failsafes.checks import (
-    Action,
-    FailsafeEvent,
-    Failsafes,
-    VehicleHealth,
-    check_speed_setpoint,
-    prearm_failures,
-    safety_config,
-)
+from onboard.failsafes.checks import VehicleHealth, check_speed_setpoint, prearm_failures
 from onboard.failsafes.drive_axis_watch import DriveAxisWatch
-from onboard.failsafes.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
-from onboard.failsafes.estimator import EstimatorFailsafe, RawSensors, ekf_failsafe_config
+from onboard.failsafes.estimator import RawSensors
+from onboard.failsafes.reactions import FailsafeReactions
 from onboard.mavlink.vehicle_api import (
     ACCEPTED,
     DENIED,
@@ -116,11 +108,7 @@ class Vehicle:
         self._controller_stale = False
         params.subscribe("", self._on_param_change)
         params.add_guard(self._refuse_structural_while_armed)
-        self.failsafes = Failsafes(safety_config(params))
-        self.ekf_failsafe = EstimatorFailsafe(ekf_failsafe_config(params),
-                                              encoder_sign=config.mounting.encoder_sign)
         self.failures = FailureInjector()
-        self._gcs_heard_at: float | None = None
         self._t_s = 0.0
         self._torque_nm = 0.0
         self._reference = Reference(0.0, 0.0)
@@ -135,8 +123,6 @@ class Vehicle:
         self._ticks = 0
         self._tick_wall_s = wall_fn()  # when the last tick ran (stale telemetry after it)
         self.snaps: list[DriveSnapshot] = []  # this tick's drive snapshots, in node order
-        self._drive_loss = DriveLossReaction()
-        self._late = LateFrameWarner()
         self._can_events = CanBusEvents()
         self.loop_healthy = True
         self._readout = SensorReadout(self.inputs, self.failures,
@@ -144,7 +130,13 @@ class Vehicle:
         self.raw = self._readout.raw  # the last raw samples (the onboard log's)
         self._disarm_request: str | None = None
         self._axis = DriveAxisWatch(devices.drives, LONG_AXIS_NODE)
-        self._warned_inconsistent = False
+        self.reactions = FailsafeReactions(
+            params, config.mounting.encoder_sign, devices.drives, self._axis,
+            statustext=lambda severity, text: self._statustext(severity, text),
+            hold=lambda t_s, cause: self._switch(self.hold, t_s, cause),
+            disarm=lambda cause: self._disarm(cause), wall_fn=wall_fn,
+        )
+        self.failsafes = self.reactions.failsafes  # the limits the commands are checked against
         self.log_row: Callable[[float, float, Reference, dict[str, float]], None] | None = None
 
     # --- parameters -------------------------------------------------------------------------
@@ -157,8 +149,7 @@ class Vehicle:
             except SpherePilotError as exc:
                 built = exc
         with self._lock:
-            self.failsafes.config = safety_config(self.params)
-            self.ekf_failsafe.config = ekf_failsafe_config(self.params)
+            self.reactions.configure(self.params)
             if gains:
                 if self.armed or built is None:
                     self._controller_stale = True
@@ -205,8 +196,9 @@ class Vehicle:
             self._disarm_request = None
             raw = self._raw_sensors()
             if self.armed:
-                self._watch_estimator(t_s, estimate, raw)
-                self._run_failsafes(health, estimate.xd_m_s, estimate.phi_rad, raw)
+                self.reactions.watch_estimator(t_s, estimate, raw)
+                self.reactions.run(t_s, health, estimate.xd_m_s, estimate.phi_rad, raw, snaps,
+                                   self._long_axis(snaps), in_hold=self.mode is self.hold)
             if self.mode.finished:
                 self._switch(self.hold, t_s, transitions.MISSION_COMPLETE)
             self._follow_rtk_events(estimate.health)
@@ -217,8 +209,9 @@ class Vehicle:
                     self._mode_started = True
                 self._reference = self.mode.update(t_s, planar)
             torque, self._diagnostics = 0.0, {}
-            if self.armed and self.ekf_failsafe.engaged:
-                torque, self._diagnostics = self._brake_on_raw_sensors(t_s, raw)
+            if self.armed and self.reactions.ekf_failsafe.engaged:
+                torque, self._diagnostics = self.reactions.brake_on_raw_sensors(t_s, self.dt_s,
+                                                                                raw)
             elif self.armed:
                 try:
                     torque, self._diagnostics = self.controller.step(
@@ -284,82 +277,6 @@ class Vehicle:
         return RawSensors(raw["imu_t_s"], sign * raw["imu_pitch_rad"],
                           sign * raw["imu_rate_rad_s"], raw["enc_vel_rad_s"])  # fmt: skip
 
-    def _watch_estimator(self, t_s: float, estimate: Estimate, raw: RawSensors) -> None:
-        """Engage the estimator failsafe when the estimate cannot be trusted (HOLD, braking on
-        the raw sensors: :mod:`onboard.failsafes.estimator`)."""
-        reason = self.ekf_failsafe.check(t_s, estimate, raw)
-        if reason is None:
-            return
-        self._statustext(2, f"EKF failsafe: {reason}: braking")
-        log.warning("estimator failsafe at %.3f s: %s", t_s, reason)
-        self._switch(self.hold, t_s, transitions.ekf_failsafe(reason))
-
-    def _brake_on_raw_sensors(self, t_s: float, raw: RawSensors) -> tuple[float, dict[str, float]]:
-        """The estimator failsafe's torque; disarm once stopped, or at once without raw data."""
-        fs = self.ekf_failsafe
-        if not fs.raw_usable(t_s, raw):
-            self._statustext(2, "EKF failsafe: no raw IMU: disarming")
-            self._disarm(transitions.ekf_failsafe("no raw IMU"))
-            return 0.0, {}
-        torque, diagnostics = fs.step(t_s, self.dt_s, raw)
-        if fs.stopped(t_s):
-            self._statustext(2, "EKF failsafe: stopped: disarming")
-            self._disarm(transitions.ekf_failsafe("stopped"))
-            return 0.0, {}
-        return torque, diagnostics
-
-    def _run_failsafes(
-        self, health: VehicleHealth, speed: float, lean: float, raw: RawSensors
-    ) -> None:
-        """The vehicle's failsafes; while the estimator failsafe brakes, they judge the raw
-        speed and lean (the estimate is what failed)."""
-        if self.ekf_failsafe.engaged:
-            health = replace(health, estimator_diverged=False)
-            speed, lean = self.ekf_failsafe.raw_speed_m_s(raw), raw.phi_rad
-        silence = None
-        if self._gcs_heard_at is not None:
-            silence = self._wall_fn() - self._gcs_heard_at
-        if health.estimator_inconsistent and not self._warned_inconsistent:
-            self._statustext(4, "EKF: sensors disagree with the model (flight, soft ground?)")
-        self._warned_inconsistent = health.estimator_inconsistent
-        event = self.failsafes.evaluate(health, speed, lean, silence, self.mode is self.hold)
-        late = self._late.update(self._t_s, sum([s.late_frames for s in self.snaps]),
-                                 self.devices.drives.config.encoder_late_s)
-        if late is not None:
-            self._statustext(4, late)
-        if self._react_to_drive_loss(event, speed):
-            return
-        drive = self._long_axis(self.snaps)
-        left = self._axis.why_not_driving(drive) if drive is not None else None
-        if left is not None:
-            event = FailsafeEvent(Action.DISARM, left)
-        if event is None:
-            return
-        if event.action is Action.DISARM:
-            self._statustext(2, f"Failsafe: {event.reason}: disarming")
-            self._disarm(transitions.failsafe(event.reason))
-        else:
-            self._statustext(3, f"Failsafe: {event.reason}: HOLD")
-            self._switch(self.hold, self._t_s, transitions.failsafe(event.reason))
-
-    def _react_to_drive_loss(self, event: FailsafeEvent | None, speed: float) -> bool:
-        """A lost drive: brake in HOLD, then disarm (``onboard.failsafes.drive_loss``); True if this
-        tick's event was handled here."""
-        lost = event.reason if event is not None and event.action is Action.BRAKE else None
-        verdict = self._drive_loss.update(self._t_s, lost, speed, self.failsafes.config)
-        if verdict is Verdict.BRAKE:
-            self._statustext(2, f"Failsafe: {lost}: braking in HOLD")
-            if self.mode is not self.hold:
-                self._switch(self.hold, self._t_s, transitions.failsafe(str(lost)))
-        elif verdict is Verdict.DISARM:
-            braked_s = self._t_s - self._drive_loss.since_s
-            after = f", braked {braked_s:.2f} s" if braked_s > 0.0 else ""
-            self._statustext(2, f"Failsafe: {self._drive_loss.reason}{after}: disarming")
-            self._disarm(transitions.failsafe(f"{self._drive_loss.reason}{after}"))
-        elif verdict is Verdict.REGAINED:
-            self._statustext(4, "Drives back: staying in HOLD")
-        return lost is not None
-
     # --- state changes (call with the lock held) --------------------------------------------
     def _switch(self, mode: Mode, t_s: float, cause: transitions.Cause) -> None:
         """Enter ``mode``; a change of mode says why (``onboard.events.transitions``)."""
@@ -378,8 +295,7 @@ class Vehicle:
         if self.armed:
             self._statustext(cause.severity, transitions.disarm_text(cause))
         self.armed = False
-        self.ekf_failsafe.reset()
-        self._drive_loss.reset()
+        self.reactions.reset()
         self._torque_nm = 0.0
         self._telemetry = encode_disarmed(self._telemetry)
         # IDLE cuts the motor; the tick sends 0 N m every period from now on. No extra torque
@@ -485,7 +401,7 @@ class Vehicle:
         return CommandOutcome(ACCEPTED, text)
 
     def gcs_heartbeat(self, wall_time_s: float) -> None:
-        self._gcs_heard_at = wall_time_s
+        self.reactions.gcs_heartbeat(wall_time_s)
 
     def telemetry(self) -> Telemetry:
         """The last tick's snapshot; stale-safe (sensors unhealthy, CRITICAL) once no tick has
@@ -514,7 +430,7 @@ class Vehicle:
             estimate=self.estimator.estimate(),
             estimator_stats=self.estimator.stats(),
             estimator_params=self.estimator.params,
-            ekf_failsafe_engaged=self.ekf_failsafe.engaged,
+            ekf_failsafe_engaged=self.reactions.ekf_failsafe.engaged,
             imu=self.devices.imu.snapshot() if self.devices.imu is not None else None,
             gga=fix.gga if fix is not None else None,
             drive=drive,
