@@ -2,8 +2,11 @@
 the MAVLink endpoint may give (arm, mode, speed, mission), behind safety checks.
 
 Built by :mod:`onboard.service` (the composition root); receives its devices, estimator,
-parameters and log. Commands come from the endpoint's threads and take ``_lock``, which the tick
-holds only for its decision phase.
+parameters and log. It composes and ticks: the sensor readout (:mod:`onboard.sensors`), the
+modes, the controller, the failsafes' reactions (:mod:`onboard.failsafes.reactions`) and, every
+telemetry tick, a :class:`~onboard.mavlink.vehicle_state.VehicleState` for the MAVLink side to
+encode. Commands come from the endpoint's threads and take ``_lock``, which the tick holds only
+for its decision phase.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
@@ -34,9 +37,8 @@ from onboard.mavlink.vehicle_api import (
     FAILED,
     CommandOutcome,
     Telemetry,
-    stale_safe,
 )
-from onboard.mavlink.vehicle_state import VehicleState, encode_disarmed, encode_telemetry
+from onboard.mavlink.vehicle_state import PublishedTelemetry, VehicleState
 from onboard.model import NominalModel
 from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
 from onboard.msgs import Reference
@@ -54,8 +56,6 @@ LONG_AXIS_NODE = 0
 _SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT | DriveFault.BUS_OFF
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
-TELEMETRY_STALE_S = 0.5  # wall time without a tick: telemetry goes stale-safe (a lockstep
-# period whose frames were lost waits 0.25 s and still ticks; a live loop ticks every 2 ms)
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,7 +91,6 @@ class Vehicle:
         self.params = params
         self.dt_s = 1.0 / rate_hz
         self._statustext = statustext
-        self._wall_fn = wall_fn
         self._lock = threading.RLock()
         self.armed = False
         self.hold = HoldMode(params.get("HOLD_DECEL"))
@@ -114,14 +113,10 @@ class Vehicle:
         self._reference = Reference(0.0, 0.0)
         self._diagnostics: dict[str, float] = {}
         self._rtk_events = RtkEvents()
-        origin = config.origin
-        self._telemetry = Telemetry(home_lat_deg=origin.lat_deg, home_lon_deg=origin.lon_deg,
-                                    home_alt_m=origin.altitude_msl_m,
-                                    home_heading_deg=origin.heading_deg)
+        self._telemetry = PublishedTelemetry(config.origin, wall_fn)
         self._telemetry_every = max(1, round(rate_hz / TELEMETRY_HZ))
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
-        self._tick_wall_s = wall_fn()  # when the last tick ran (stale telemetry after it)
         self.snaps: list[DriveSnapshot] = []  # this tick's drive snapshots, in node order
         self._can_events = CanBusEvents()
         self.loop_healthy = True
@@ -181,7 +176,7 @@ class Vehicle:
     def tick(self, t_s: float) -> None:
         """One control period at vehicle time ``t_s``."""
         self._t_s = t_s
-        self._tick_wall_s = self._wall_fn()
+        self._telemetry.ticked()
         self.estimator.predict(t_s, self._torque_nm)
         drives = self.devices.drives
         snaps = [drives.snapshot(n) for n in self.devices.nodes]  # once per tick, for all below
@@ -231,8 +226,7 @@ class Vehicle:
             self.log_row(t_s, self._torque_nm, self._reference, self._diagnostics)
         self._ticks += 1
         if self._ticks % self._telemetry_every == 0:
-            self._telemetry = encode_telemetry(self._state(health, snaps), self._telemetry,
-                                               self.config.origin)
+            self._telemetry.publish(self._state(health, snaps))
             for severity, text in self._can_events.update(drives.bus_health()):
                 self._statustext(severity, text)
         if self._ticks % self._bus_poll_every == 0:
@@ -297,7 +291,7 @@ class Vehicle:
         self.armed = False
         self.reactions.reset()
         self._torque_nm = 0.0
-        self._telemetry = encode_disarmed(self._telemetry)
+        self._telemetry.disarmed()
         # IDLE cuts the motor; the tick sends 0 N m every period from now on. No extra torque
         # command here: on the simulator's lockstep clock each one is a period (it put the
         # simulator a period ahead of the vehicle at every disarm).
@@ -404,11 +398,9 @@ class Vehicle:
         self.reactions.gcs_heartbeat(wall_time_s)
 
     def telemetry(self) -> Telemetry:
-        """The last tick's snapshot; stale-safe (sensors unhealthy, CRITICAL) once no tick has
-        run for ``TELEMETRY_STALE_S``: the health it holds is no longer known."""
-        if self._wall_fn() - self._tick_wall_s > TELEMETRY_STALE_S:
-            return stale_safe(self._telemetry)
-        return self._telemetry
+        """The last tick's snapshot (stale-safe once no tick has run for a while:
+        :meth:`~onboard.mavlink.vehicle_state.PublishedTelemetry.current`)."""
+        return self._telemetry.current()
 
     # --- telemetry --------------------------------------------------------------------------
     def _state(self, health: VehicleHealth, snaps: list[DriveSnapshot]) -> VehicleState:
@@ -443,8 +435,7 @@ class Vehicle:
 
     def publish_loop_stats(self, period_p99_us: float, overruns: int, load_pct: float) -> None:
         """Loop statistics for SYS_STATUS (called by the service now and then)."""
-        self._telemetry = replace(self._telemetry, loop_period_p99_us=period_p99_us,
-                                  loop_overruns=overruns, loop_load_pct=load_pct)
+        self._telemetry.loop_stats(period_p99_us, overruns, load_pct)
 
     def request_disarm(self, reason: str) -> None:
         """Ask for a disarm at the next tick (safe from any thread, e.g. a watchdog)."""

@@ -2,13 +2,15 @@
 :class:`VehicleState` over at each telemetry tick (50 Hz) and :func:`encode_telemetry` turns it
 into the published :class:`~onboard.mavlink.vehicle_api.Telemetry`: MAV_STATE, the SYS_STATUS
 sensor bits, GPS_FIX_TYPE, the position as latitude/longitude, ESTIMATOR_STATUS, the
-NAMED_VALUE_FLOAT names.
+NAMED_VALUE_FLOAT names. :class:`PublishedTelemetry` holds the last one for the endpoint's
+threads and makes it stale-safe when the loop stops ticking.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
 from onboard.drivers.drive_types import DriveSnapshot
@@ -22,12 +24,15 @@ from onboard.mavlink.vehicle_api import (
     MAV_STATE_STANDBY,
     SensorHealth,
     Telemetry,
+    stale_safe,
 )
 from onboard.msgs import Reference
 from onboard.protocols.nmea import Gga
 from onboard.sensors.geo import GeoOrigin
 
 GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
+TELEMETRY_STALE_S = 0.5  # wall time without a tick: telemetry goes stale-safe (a lockstep
+# period whose frames were lost waits 0.25 s and still ticks; a live loop ticks every 2 ms)
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,9 +118,40 @@ def encode_telemetry(state: VehicleState, previous: Telemetry, origin: GeoOrigin
     )
 
 
-def encode_disarmed(previous: Telemetry) -> Telemetry:
-    """``previous`` as published at once on a disarm (before the next telemetry tick)."""
-    return replace(previous, armed=False, system_status=MAV_STATE_STANDBY)
+class PublishedTelemetry:
+    """The vehicle's last :class:`Telemetry`, read by the endpoint's threads (one reference,
+    swapped whole), home at ``origin``."""
+
+    def __init__(self, origin: GeoOrigin, wall_fn: Callable[[], float] = time.monotonic) -> None:
+        self._origin = origin
+        self._wall_fn = wall_fn
+        self._telemetry = Telemetry(home_lat_deg=origin.lat_deg, home_lon_deg=origin.lon_deg,
+                                    home_alt_m=origin.altitude_msl_m,
+                                    home_heading_deg=origin.heading_deg)
+        self._tick_wall_s = wall_fn()  # when the last tick ran (stale telemetry after it)
+
+    def ticked(self) -> None:
+        """A control tick runs now (the telemetry is current again)."""
+        self._tick_wall_s = self._wall_fn()
+
+    def publish(self, state: VehicleState) -> None:
+        self._telemetry = encode_telemetry(state, self._telemetry, self._origin)
+
+    def disarmed(self) -> None:
+        """Published at once on a disarm (before the next telemetry tick)."""
+        self._telemetry = replace(self._telemetry, armed=False, system_status=MAV_STATE_STANDBY)
+
+    def loop_stats(self, period_p99_us: float, overruns: int, load_pct: float) -> None:
+        """Loop statistics for SYS_STATUS."""
+        self._telemetry = replace(self._telemetry, loop_period_p99_us=period_p99_us,
+                                  loop_overruns=overruns, loop_load_pct=load_pct)
+
+    def current(self) -> Telemetry:
+        """The last tick's snapshot; stale-safe (sensors unhealthy, CRITICAL) once no tick has
+        run for ``TELEMETRY_STALE_S``: the health it holds is no longer known."""
+        if self._wall_fn() - self._tick_wall_s > TELEMETRY_STALE_S:
+            return stale_safe(self._telemetry)
+        return self._telemetry
 
 
 def _finite_or(value: float, default: float) -> float:

@@ -11,10 +11,11 @@ from onboard.estimation import EstimatorParams, PlanarEstimator
 from onboard.failsafes.device_watch import DeviceProbe, DevicesGone
 from onboard.mavlink import telemetry as tm
 from onboard.mavlink.vehicle_api import MAV_STATE_CRITICAL, SensorHealth, Telemetry, stale_safe
+from onboard.mavlink.vehicle_state import TELEMETRY_STALE_S
 from onboard.protocols.can_error_frame import BusState
 from onboard.service import all_params
 from onboard.setup.config import VehicleConfig
-from onboard.vehicle import TELEMETRY_STALE_S, Devices, Vehicle
+from onboard.vehicle import Devices, Vehicle
 
 EXIT_S = 5.0
 
