@@ -1,4 +1,6 @@
-"""Vehicle modes: HOLD, GUIDED, AUTO (Rover mode numbers)."""
+"""Vehicle modes, one file each (Rover mode numbers): HOLD (``hold``), GUIDED (``guided``) and
+AUTO (``auto``, a mission of speed segments) behind one :class:`Mode` (``base``); each turns the
+estimate into the controller's reference (``reference``: step or ramp)."""
 
 from onboard.modes.auto import AutoMode, Mission, SpeedSegment
 from onboard.modes.base import Mode
