@@ -19,19 +19,13 @@ from onboard.drivers import CanDriveClient
 from onboard.drivers.drive_types import DriveSnapshot
 from onboard.estimation import Estimate
 from onboard.events import transitions
-from onboard.failsafes.checks import (
-    Action,
-    FailsafeEvent,
-    Failsafes,
-    VehicleHealth,
-    safety_config,
-)
+from onboard.failsafes.checks import Action, FailsafeEvent, Failsafes, VehicleHealth, safety_config
 from onboard.failsafes.drive_axis_watch import DriveAxisWatch
 from onboard.failsafes.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
 from onboard.failsafes.estimator import EstimatorFailsafe, RawSensors, ekf_failsafe_config
 from onboard.params import ParamStore
 
-log = logging.getLogger("spherepilot.vehicle")
+log = logging.getLogger("spherepilot.vehicle")  # the vehicle's log, as before the move
 
 
 class FailsafeReactions:
