@@ -28,12 +28,11 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from onboard.control import ahsmc, faihsmc, hsmc, pid
-from onboard.errors import ConfigError
 from onboard.fractional import METHODS
 from onboard.fractional.cfe import MAX_CFE_ORDER
 from onboard.params import Param
+from onboard.support.errors import ConfigError
 
-CONTROLLERS: tuple[str, ...] = ("fai-hsmc", "ahsmc", "hsmc", "pid")
 PREFIXES: Mapping[str, str] = {
     "fai-hsmc": "FAI_", "ahsmc": "AHSMC_", "hsmc": "HSMC_", "pid": "PID_",
 }
@@ -193,7 +192,7 @@ def known_controller(controller: str) -> str:
     """``controller`` itself, or ControllerConfigError listing the controllers."""
     if controller not in PREFIXES:
         raise ControllerConfigError(
-            f"unknown controller {controller!r}: choose from {', '.join(CONTROLLERS)}"
+            f"unknown controller {controller!r}: choose from {', '.join(PREFIXES)}"
         )
     return controller
 

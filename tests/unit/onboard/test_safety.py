@@ -5,15 +5,15 @@ from __future__ import annotations
 import math
 import time
 
-from onboard.safety import (
+from onboard.failsafes.checks import (
     Action,
     Failsafes,
-    LoopWatchdog,
     SafetyConfig,
     VehicleHealth,
     check_speed_setpoint,
     prearm_failures,
 )
+from onboard.failsafes.loop_watchdog import LoopWatchdog
 
 CONFIG = SafetyConfig()
 GOOD = VehicleHealth((True, True), (True, True), (0, 0), True, False, False, 4, True)
