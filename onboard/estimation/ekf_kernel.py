@@ -80,6 +80,18 @@ def _fill(F: np.ndarray, Q: np.ndarray, ps: np.ndarray, j: np.ndarray, tau: floa
         F[6, 6], Q[6, 6] = fc, ps[P_VAR_C] * (1.0 - fc * fc)
 
 
+def _product(A: np.ndarray, B: np.ndarray, out: np.ndarray, transposed: bool = False,
+             columns: int = _DIM) -> None:
+    """``out = A B`` or, ``transposed``, ``A B'`` (``A`` state-sized; the first ``columns``
+    columns of ``out``, i.e. rows of ``B`` when transposed)."""
+    for i in range(_DIM):
+        for k in range(columns):
+            acc = 0.0
+            for m in range(_DIM):
+                acc += A[i, m] * (B[k, m] if transposed else B[m, k])
+            out[i, k] = acc
+
+
 def predict(x: np.ndarray, xdot: np.ndarray, P: np.ndarray, F: np.ndarray, Q: np.ndarray,
             FP: np.ndarray, ps: np.ndarray, jac: np.ndarray, model: np.ndarray, tau: float,
             h: float, n: int, accel: float, measured: bool, state_max_abs: float) -> bool:
@@ -112,18 +124,11 @@ def predict(x: np.ndarray, xdot: np.ndarray, P: np.ndarray, F: np.ndarray, Q: np
                                                     phi + w * h + al * hh, w1, d, b, c * fc)
         xdot[0], xdot[1], xdot[2], xdot[3] = v1, a, w1, al
         xdot[4], xdot[5], xdot[6] = 0.0, 0.0, -c / ps[P_TAU_C]
-        for i in range(_DIM):  # FP = F P, then P = FP F' + Q
-            for k in range(_DIM):
-                acc = 0.0
-                for m in range(_DIM):
-                    acc += F[i, m] * P[m, k]
-                FP[i, k] = acc
+        _product(F, P, FP)  # P = (F P) F' + Q
+        _product(FP, F, P, True)
         for i in range(_DIM):
             for k in range(_DIM):
-                acc = 0.0
-                for m in range(_DIM):
-                    acc += FP[i, m] * F[k, m]
-                P[i, k] = acc + Q[i, k]
+                P[i, k] += Q[i, k]
     for i in range(_DIM):  # noqa: SIM110 - a plain loop compiles; all(generator) costs more
         if not -state_max_abs <= x[i] <= state_max_abs:
             return False
@@ -145,12 +150,7 @@ def fuse(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray, z0: float, 
             hx1 += H[1, m] * x[m]
     y0 = z0 - hx0
     y1 = z1 - hx1
-    for i in range(_DIM):  # P H' into A's first columns
-        for r in range(dof):
-            acc = 0.0
-            for m in range(_DIM):
-                acc += P[i, m] * H[r, m]
-            A[i, r] = acc
+    _product(P, H, A, True, dof)  # P H' into A's first columns
     s00 = 0.0
     for m in range(_DIM):
         s00 += H[0, m] * A[m, 0]
@@ -179,25 +179,18 @@ def fuse(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray, z0: float, 
             if dof == 2:
                 acc += K[i, 1] * H[1, k]
             A[i, k] = (1.0 if i == k else 0.0) - acc
-    for i in range(_DIM):  # B = A P
-        for k in range(_DIM):
-            acc = 0.0
-            for m in range(_DIM):
-                acc += A[i, m] * P[m, k]
-            B[i, k] = acc
+    _product(A, P, B)
+    _product(B, A, Pn, True)  # Pn = (A P) A' + K R K'
     total = 0.0
-    for i in range(_DIM):  # Pn = B A' + K R K'
+    for i in range(_DIM):
         for k in range(_DIM):
-            acc = 0.0
-            for m in range(_DIM):
-                acc += B[i, m] * A[k, m]
             kr0 = K[i, 0] * R[0, 0]
             krk = kr0 * K[k, 0]
             if dof == 2:
                 kr0 += K[i, 1] * R[1, 0]
                 kr1 = K[i, 0] * R[0, 1] + K[i, 1] * R[1, 1]
                 krk = kr0 * K[k, 0] + kr1 * K[k, 1]
-            Pn[i, k] = acc + krk
+            Pn[i, k] += krk
         total += Pn[i, i] + x[i] + K[i, 0] * y0 + (K[i, 1] * y1 if dof == 2 else 0.0)
     if not math.isfinite(total) or not math.isfinite(nis):
         return INVALID, nis
@@ -219,6 +212,7 @@ def symmetrise(P: np.ndarray) -> None:
 
 
 if _njit is not None:
+    _product = _njit(cache=True, nogil=True)(_product)
     _fill = _njit(cache=True, nogil=True)(_fill)
     predict = _njit(cache=True, nogil=True)(predict)
     fuse = _njit(cache=True, nogil=True)(fuse)
