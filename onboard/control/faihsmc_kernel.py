@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from onboard.control.faihsmc import FaiHsmcConfig
     from onboard.msgs import PlanarState, Reference
 
-# gains (pack_gains), in this order
+# gains (as CompiledLaw packs them), in this order
 (G_K1, G_K2, G_C1, G_C2, G_EPS1, G_EPS2, G_RHO1, G_RHO2, G_KAPPA1, G_KAPPA2, G_BOUNDARY,
  G_MU_MAX, G_ETA_MAX, G_MU0, G_ETA0, G_ZONE, G_LEAK, G_LIMIT) = range(18)  # fmt: skip
 # memory: the two chains' integral and last e'', the adaptive estimates, the last torque
@@ -139,6 +139,8 @@ def step(g: np.ndarray, model: np.ndarray, mem: np.ndarray, start: bool, x: floa
     w0, w1 = ck2_0 * mem[M_MU], ck2_1 * mem[M_MU + 1]
     constant = ck2_0 * mem[M_ETA] * s1 + ck2_1 * mem[M_ETA + 1] * s2
     limit = g[G_LIMIT]
+    # the Python form's "- feedforward_nm" / "+ feedforward_nm" with its 0.0 kept: x + 0.0
+    # turns -0.0 into 0.0 there too (bit-identical, signed zeros included)
     low, high = -limit - 0.0, limit - 0.0
     u_raw = _solve(a0, a1, sl0, sl1, sd1_0, sd1_1, sd2_0, sd2_1, w0, w1, constant, g[G_EPS1],
                    g[G_EPS2], 1.0 / g[G_BOUNDARY], low, high, u_prev)  # fmt: skip
