@@ -220,6 +220,10 @@ class CompiledLaw:
         self, state: PlanarState, reference: Reference, dt_s: float, phi_d: float
     ) -> tuple[float, dict[str, float]]:
         """``FaiHsmc.step`` for finite inputs and ``dt_s > 0``: torque and diagnostics."""
+        if not math.isfinite(state.phid_rad_s * state.phid_rad_s):
+            # where the Python form's phid**2 raises (before any state changes); numba's inf
+            # would go on into a torque
+            raise OverflowError("math range error: phid**2")
         start = dt_s != self._dt_s
         self._dt_s = dt_s
         tau = step(self._gains, self._model, self._mem, start, state.x_m, state.xd_m_s,

@@ -156,6 +156,8 @@ def fuse(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray, z0: float, 
         s00 += H[0, m] * A[m, 0]
     s00 += R[0, 0]
     if dof == 1:
+        if s00 == 0.0:  # filterpy's 1 / S is inf there, its update non-finite: refused
+            return INVALID, math.inf
         i00 = 1.0 / s00
         nis = y0 * y0 * i00
         for i in range(_DIM):

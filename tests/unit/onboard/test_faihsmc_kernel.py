@@ -70,6 +70,10 @@ def test_far_states_restarts_and_bad_input_are_bit_identical() -> None:
     for bad in (math.nan, math.inf):
         twin.step(PlanarState(bad, 0.0, 0.0, 0.0), Reference(0.0, 3.0, 0.0), 0.002)
     twin.step(PlanarState(0.0, 0.0, 0.0, 0.0), Reference(0.0, 3.0, 0.0), 0.0)
+    for controller in (twin.compiled, twin.python):  # phid**2 overflows: both raise alike
+        with pytest.raises(OverflowError):
+            controller.step(PlanarState(0.0, 0.0, 0.0, 1e200), Reference(0.0, 3.0, 0.0), 0.002)
+    twin.step(PlanarState(0.1, 3.0, 0.2, 0.0), Reference(0.1, 3.0, 0.0), 0.002)  # unchanged
 
 
 def test_only_the_transcribed_configurations_are_compiled() -> None:
