@@ -119,6 +119,8 @@ class PlanarEstimator:
             "imu": RejectionTimer(p.imu_reset_s),
             "rtk": RejectionTimer(p.rtk_jump_reset_s),  # the supervisor resets; seen times only
         }
+        bounds = {"encoder": p.encoder_lockout_s, "imu": p.imu_lockout_s, "rtk": p.rtk_lockout_s}
+        self._lockout_bounds = [(name, timer, bounds[name]) for name, timer in self._timers.items()]
         self._invalid_inputs = 0
         self._predicts = 0
 
@@ -367,11 +369,11 @@ class PlanarEstimator:
         rejecting_s = sup.rejecting_s(t) if self._t is not None else 0.0
         timers = self._timers
         lockout = ""
-        if init:
-            bounds = (p.encoder_lockout_s, p.imu_lockout_s, p.rtk_lockout_s)
-            locked = [name for (name, timer), bound in zip(timers.items(), bounds, strict=True)
-                      if timer.unaccepted_s(last[name]) > bound]  # fmt: skip
-            lockout = ",".join(locked)
+        if init:  # unaccepted_s() > bound, inline (the bounds are > 0): the common no lockout
+            locked = [name for name, timer, bound in self._lockout_bounds
+                      if (seen := timer.last_seen_s) is not None
+                      and (ok := last[name]) is not None and seen - ok > bound]  # fmt: skip
+            lockout = ",".join(locked) if locked else ""
         ready = (
             init and self._calibrated and not diverged and not inconsistent and not lockout
             and var[IX] < ready_x and var[IXD] < ready_xd and var[IPHI] < ready_phi
