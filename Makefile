@@ -69,7 +69,7 @@ realtime-check: $(STAMP)
 # run took 588 s, docs/results.json wall_s; far longer on a busy machine: 14 min at a load of
 # 10 for all but the last two robustness families; uses docs/gains/<controller>.toml if present).
 results: $(STAMP)
-	$(BIN)/python -m sim_bridge.results
+	$(BIN)/python -m results_generator
 
 # The full-stack Monte Carlo (issue 12): `demo` for experiments 1-3 x the four controllers x
 # SEEDS seeds with docs/gains, each a simulator + onboard + ground-station process set, lost
@@ -96,7 +96,7 @@ vcan:
 	sh deploy/vcan-up.sh $(VCAN)
 
 lint: $(STAMP)
-	$(BIN)/ruff check onboard ground sim_bridge tests bench examples
+	$(BIN)/ruff check onboard ground sim_bridge paper results_generator tests bench examples
 	$(BIN)/mypy
 	$(BIN)/lint-imports
 

@@ -35,7 +35,7 @@ from bench import (
 )
 from onboard.control.registry import CONTROLLER_NAMES, make_controller
 from onboard.msgs import PlanarState, Reference
-from sim_bridge.desk import DeskSetup, run_experiment
+from sim_bridge.desk.experiment import DeskSetup, run_experiment
 
 RESULTS_PATH = Path(__file__).with_name("results.json")
 

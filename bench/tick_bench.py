@@ -5,7 +5,8 @@ The service's own objects, wired as :mod:`onboard.service` wires them: the param
 :class:`~onboard.estimation.PlanarEstimator`, :class:`~onboard.vehicle.Vehicle` (F-AIHSMC by
 default), the CAN drive client on an in-process python-can bus (:class:`_WireBus`), the IMU
 and RTK readers and the onboard log.
-The emulated robot (:class:`~sim_bridge.simulation.Simulation`) answers in the same thread in
+The emulated robot (:class:`~sim_bridge.service.simulation.Simulation`) answers in the same
+thread in
 lockstep: its frames go to the drive client's ``on_message_received`` and its Xbus/NMEA bytes to
 the readers' decoders, as their reader threads would do, OUTSIDE the timed tick. The timed part
 is exactly the loop's ``compute``: ``Vehicle.tick`` (read the drivers' latest values, estimate,
@@ -33,7 +34,7 @@ from onboard.estimation.params import estimator_params_from_store
 from onboard.service import SimTime, _open_log, all_params
 from onboard.vehicle import Devices, Vehicle
 from sim_bridge.emulators.drive import Frame
-from sim_bridge.simulation import SimConfig, Simulation
+from sim_bridge.service.simulation import SimConfig, Simulation
 
 NODES = (0, 1)
 GUIDED = 15

@@ -4,7 +4,7 @@ It speaks only MAVLink to the vehicle (it never imports ``onboard``) and works w
 MAVLink 2 vehicle for the generic parts. Each subcommand is one ``_add_<name>(sub)`` function
 that sets ``handler`` (a function of the parsed arguments returning the exit status); add a new
 subcommand (``run``, ``logs``, ``demo``) the same way and register it in :func:`build_parser`.
-Vehicle handlers open the link with :func:`ground.cli_common.vehicle_link`.
+Vehicle handlers open the link with :func:`ground.commands.common.vehicle_link`.
 
 Exit status: 0 success, 1 the operation failed (refused, no answer, no vehicle), 2 bad usage or
 bad input (one line on stderr, never a traceback).
@@ -18,11 +18,16 @@ from collections.abc import Sequence
 from importlib.metadata import PackageNotFoundError, version
 from typing import NoReturn
 
-from ground import cli_logs, cli_params, commands, demo_command, fullstack_mc, keygen, run_command
-from ground.cli_common import PROG, add_json, add_link_options, emit, vehicle_link
 from ground.closed_pipe import run_quietly_on_closed_pipe
+from ground.commands import demo as demo_command
+from ground.commands import fullstack_mc, keygen
+from ground.commands import logs as cli_logs
+from ground.commands import params as cli_params
+from ground.commands import run as run_command
+from ground.commands.common import PROG, add_json, add_link_options, emit, vehicle_link
 from ground.errors import EXIT_USAGE, GcsError, InputError
-from ground.profile import Profile, ProfileError, load_profile
+from ground.experiment.profile import Profile, ProfileError, load_profile
+from ground.mavlink import commands
 from ground.web.command import add_web, add_web_options
 
 EXIT_OK = 0
@@ -62,7 +67,7 @@ def _add_status(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 def _status(args: argparse.Namespace) -> int:
-    from ground.status import TelemetryCache, collect, current_status, format_status
+    from ground.mavlink.status import TelemetryCache, collect, current_status, format_status
 
     if args.watch and args.json:
         raise InputError("--watch and --json do not combine (--json prints one document)")

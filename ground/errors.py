@@ -44,7 +44,8 @@ class NoReplyError(GcsError):
 
 class RefusedError(GcsError):
     """The vehicle answered no (a COMMAND_ACK, PARAM_VALUE echo or MISSION_ACK refusal);
-    ``reply`` is the refused command's :class:`~ground.mavtypes.CommandReply` when there is one."""
+    ``reply`` is the refused command's :class:`~ground.mavlink.mavtypes.CommandReply` when there
+    is one."""
 
     def __init__(self, message: str, reply: object | None = None) -> None:
         super().__init__(message)

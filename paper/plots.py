@@ -1,6 +1,6 @@
 """Figures like the paper's Fig. 6-9: trajectory error, pendulum error, speed and control signal.
 
-Pure plotting of :class:`~ground.analysis.metrics.Trace` objects to a PNG (matplotlib, Agg).
+Pure plotting of :class:`~paper.indicators.Trace` objects to a PNG (matplotlib, Agg).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ground.analysis.metrics import Trace
+from paper.indicators import Trace
 
 
 def plot_traces(

@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from ground.analysis.metrics import Band, convergence_time_s, tracking_errors
-from ground.analysis.paper import paper_results
-from ground.analysis.text_table import render_table
-from sim_bridge.desk import desk_experiment
-from sim_bridge.desk_grid import GridResult
+from paper.indicators import Band, convergence_time_s, tracking_errors
+from paper.tables import paper_results
+from paper.text_table import render_table
+from sim_bridge.desk.experiment import desk_experiment
+from sim_bridge.desk.grid import GridResult
 
 BANDS_M = (0.02, 0.05, 0.1, 0.2, 0.5)
 HOLDS_S = (0.1, 0.5, 1.0, 2.0)

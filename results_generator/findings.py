@@ -9,8 +9,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from ground.analysis.text_table import num
-from sim_bridge.desk import PAPER_D1_X_M
+from paper.text_table import num
+from sim_bridge.desk.experiment import PAPER_D1_X_M
 
 FAI = "fai-hsmc"
 NAMES = {"fai-hsmc": "F-AIHSMC", "ahsmc": "AHSMC", "hsmc": "HSMC", "pid": "PID"}

@@ -9,10 +9,10 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ground.analysis.text_table import render_table
-from sim_bridge import study_fractional as sf
-from sim_bridge.desk import DeskSetup
-from sim_bridge.desk_grid import GridJob, GridResult, run_grid
+from paper.text_table import render_table
+from sim_bridge.desk.experiment import DeskSetup
+from sim_bridge.desk.grid import GridJob, GridResult, run_grid
+from sim_bridge.studies import fractional as sf
 
 PRESET = "fractional"
 FIGURE = "fractional-layer.png"
@@ -42,8 +42,8 @@ def fractional_document(compare_results: Sequence[GridResult], experiments: Sequ
     versus += [_row(f"{r.job.controller} {r.job.label}", r) for r in compare_results]
     robustness = None
     if plant_seeds > 0 and speeds_m_s:
-        from sim_bridge.desk_grid import Gains
-        from sim_bridge.study_robustness import run_robustness
+        from sim_bridge.desk.grid import Gains
+        from sim_bridge.studies.robustness import run_robustness
 
         robustness = run_robustness(("fai-hsmc",), speeds_m_s, plant_seeds, families=("plant",),
                                     workers=workers, gains={"fai-hsmc": Gains(
@@ -133,7 +133,7 @@ def fractional_markdown(doc: Mapping[str, Any], md_dir: Path) -> str:
 def _robustness_section(doc: Mapping[str, Any]) -> list[str]:
     if not doc.get("robustness"):
         return []
-    from sim_bridge.study_robustness import robustness_tables
+    from sim_bridge.studies.robustness import robustness_tables
 
     return [f"The `{PRESET}` preset in the robustness study's plant family (the same samples "
             "as section 4; its `fai-hsmc` rows there are the alpha = 1 default):\n\n"
@@ -143,7 +143,7 @@ def _robustness_section(doc: Mapping[str, Any]) -> list[str]:
 def _band_section(doc: Mapping[str, Any]) -> list[str]:
     if "band" not in doc:
         return []
-    from sim_bridge.results_band import band_findings, band_table
+    from results_generator.band import band_findings, band_table
 
     return ["### 5b. Stage-1 t_r against the convergence definition\n\n"
             "The paper does not define convergence. Stage-1 t_r of the compare runs for each "

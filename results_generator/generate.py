@@ -1,9 +1,9 @@
 """Regenerates ``docs/results.md`` and ``docs/figures/``: compare, ablate and robustness on the
 desk, and a plain account of where the simulation agrees with the paper.
 
-    python -m sim_bridge.results            # or: make results
-    python -m sim_bridge.results --quick    # a small run to try the generator (not for docs)
-    python -m sim_bridge.results --render-only   # rewrite the text from docs/results.json
+    python -m results_generator            # or: make results
+    python -m results_generator --quick    # a small run to try the generator (not for docs)
+    python -m results_generator --render-only   # rewrite the text from docs/results.json
 
 Uses ``docs/gains/<controller>.toml`` when present (as written by ``spherepilot-sim tune``).
 Default size: compare 3 experiments x 4 controllers, 17 ablation variants x 3 experiments,
@@ -65,13 +65,12 @@ def _stage(name: str, started: float) -> None:
 
 def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     """Run the three studies, write the figures; the documents and timings."""
-    from ground.analysis.plots_sweep import plot_speed_sweep
-    from sim_bridge import study_ablate as ablate
-    from sim_bridge import study_compare as compare
-    from sim_bridge.desk_grid import gains_file
-    from sim_bridge.results_tuning import FRACTIONAL_FILE, tuning_document
-    from sim_bridge.study_common import controller_gains
-    from sim_bridge.study_robustness import run_robustness
+    from results_generator.tuning import FRACTIONAL_FILE, tuning_document
+    from sim_bridge.desk.grid import gains_file
+    from sim_bridge.studies import ablate, compare
+    from sim_bridge.studies.common import controller_gains
+    from sim_bridge.studies.plots_sweep import plot_speed_sweep
+    from sim_bridge.studies.robustness import run_robustness
 
     started = time.perf_counter()
     gains_dir = str(out.gains_dir) if out.gains_dir.is_dir() else None
@@ -87,8 +86,8 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     figures = compare.write_compare_figures(cmp_run, out.figures)
     cmp_text = compare.compare_text(cmp_run, cmp_doc)
     _stage("compare", started)
-    from sim_bridge.results_band import band_document
-    from sim_bridge.results_fractional import fractional_document
+    from results_generator.band import band_document
+    from results_generator.fractional import fractional_document
 
     fractional_doc = fractional_document(cmp_run.results, size.experiments, out.figures,
                                          workers or 1, size.fractional_operators,
@@ -118,7 +117,7 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
 def save_data(data: Mapping[str, Any], path: Path) -> None:
     """The run's documents as JSON beside the markdown (``--render-only`` rewrites the text
     from it without running anything)."""
-    from sim_bridge.study_common import dump_json
+    from sim_bridge.studies.common import dump_json
 
     plain = {**data, "size": asdict(data["size"]),
              "figures": [str(f) for f in data["figures"]]}
@@ -139,10 +138,10 @@ def load_data(path: Path) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from sim_bridge.desk_grid import default_workers
-    from sim_bridge.results_text import results_markdown
+    from results_generator.text import results_markdown
+    from sim_bridge.desk.grid import default_workers
 
-    parser = argparse.ArgumentParser(prog="python -m sim_bridge.results",
+    parser = argparse.ArgumentParser(prog="python -m results_generator.generate",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/results.md", help="markdown file to write")
     parser.add_argument("--figures", default="docs/figures", help="directory for the PNGs")

@@ -14,7 +14,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from sim_bridge.desk_grid import Gains
+from sim_bridge.desk.grid import Gains
 
 STARTING_PRESET = {"fai-hsmc": "paper-alpha1", "ahsmc": "default", "hsmc": "default",
                    "pid": "default"}

@@ -9,8 +9,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from ground.analysis.text_table import num
-from sim_bridge.results_findings import FAI, experiments, name
+from paper.text_table import num
+from results_generator.findings import FAI, experiments, name
 
 CLOSE_REL = 0.25
 """A value of ours within 25 % of the published one counts as agreeing."""

@@ -15,8 +15,8 @@ from importlib.metadata import version
 from typing import cast
 
 from onboard.closed_pipe import run_quietly_on_closed_pipe
-from sim_bridge.serve import add_serve_parser
-from sim_bridge.study_cli import add_study_parsers
+from sim_bridge.service.serve import add_serve_parser
+from sim_bridge.studies.cli import add_study_parsers
 from sim_bridge.tuning.cli import add_tune_parser
 
 
@@ -61,12 +61,12 @@ def _parse_setting(controller: str, text: str) -> tuple[str, object]:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from ground.analysis.metrics import Band, format_table
-    from ground.analysis.paper import paper_results
-    from ground.analysis.plots import plot_traces
     from onboard.control.gains_file import load_gains_file
     from onboard.control.registry import make_controller
-    from sim_bridge.desk import DeskSetup, run_experiment
+    from paper.indicators import Band, format_table
+    from paper.plots import plot_traces
+    from paper.tables import paper_results
+    from sim_bridge.desk.experiment import DeskSetup, run_experiment
 
     preset, settings = args.preset or "default", {}
     controller_name = args.controller

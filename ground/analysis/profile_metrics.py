@@ -30,15 +30,6 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ground.analysis.metrics import (
-    DEFAULT_BAND,
-    Band,
-    Trace,
-    convergence_time_s,
-    stage_indicators,
-    torque_indicators,
-    tracking_errors,
-)
 from ground.analysis.telemetry import (
     END_TOLERANCE_S,
     Start,
@@ -49,6 +40,15 @@ from ground.analysis.telemetry import (
 )
 from ground.analysis.telemetry_log import TelemetryError, TelemetryLog, read_telemetry
 from ground.tables import table
+from paper.indicators import (
+    DEFAULT_BAND,
+    Band,
+    Trace,
+    convergence_time_s,
+    stage_indicators,
+    torque_indicators,
+    tracking_errors,
+)
 
 REACH_TOL_M = 1e-3
 """A reference this close to a distance segment's end has reached it (float32 telemetry)."""
@@ -58,7 +58,8 @@ __all__ = ["ProfileRun", "SegmentSpec", "build_profile_run", "format_profile_rep
 
 
 class SegmentSpec(Protocol):
-    """A profile segment (``ground.profile.Segment``): exactly one of the lengths is set."""
+    """A profile segment (``ground.experiment.profile.Segment``): exactly one of the lengths is
+    set."""
 
     @property
     def speed_m_s(self) -> float: ...

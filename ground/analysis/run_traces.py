@@ -30,7 +30,7 @@ def run_profile(run: Run) -> Any:
     stored = (run.parameters or {}).get("profile")
     if not isinstance(stored, dict) or run.experiment in (1, 2, 3):
         return None
-    from ground.profile import ProfileError, parse_profile
+    from ground.experiment.profile import ProfileError, parse_profile
 
     try:
         return parse_profile({"name": stored.get("name", run.id),
@@ -67,8 +67,8 @@ def plot_traced_run(run: Run, out: Path) -> Path:
     """The run's error, pendulum, speed and torque panels as a PNG at ``out``: an experiment
     with the course features marked where reached (``telemetry.plot_runs``), a profile with its
     segment starts."""
-    from ground.analysis.plots import plot_traces
     from ground.analysis.telemetry import plot_runs
+    from paper.plots import plot_traces
 
     profile = run_profile(run)
     traced = _load(run, profile)

@@ -7,8 +7,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ground.analysis.run_traces import run_experiment, run_features, run_profile, run_tlog
 from ground.errors import GcsError, InputError
-from ground.run_traces import run_experiment, run_features, run_profile, run_tlog
 from ground.runlog import Run, RunCatalog, RunLogError
 
 
@@ -53,8 +53,8 @@ def run_report(run: Run) -> dict[str, Any]:
 
 def export_run_csv(run: Run, out: Path) -> Path:
     """The run's trace (t, x, x_ref, errors, speed, phi, torque) as CSV at ``out``."""
+    from ground.analysis.run_traces import traced_run
     from ground.analysis.telemetry import TelemetryError, export_csv
-    from ground.run_traces import traced_run
 
     try:
         return export_csv(traced_run(run), out)

@@ -39,10 +39,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ground.analysis.compare import compare, compare_table
-from ground.analysis.metrics import DEFAULT_BAND, EXPERIMENTS, Band, Experiment, Trace, indicators
-from ground.analysis.plots import plot_traces
 from ground.analysis.telemetry_log import Series, TelemetryError, TelemetryLog, read_telemetry
+from paper.indicators import DEFAULT_BAND, EXPERIMENTS, Band, Experiment, Trace, indicators
+from paper.plots import plot_traces
+from paper.table5 import compare, compare_table
 
 __all__ = ["COURSE_FEATURES", "PAPER_FEATURES", "Start", "TelemetryError", "TelemetryRun",
            "build_run", "compare", "compare_table", "export_csv", "load_run", "plot_runs",

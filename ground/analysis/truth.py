@@ -34,12 +34,12 @@ from typing import Any
 
 import numpy as np
 
-from ground.analysis.metrics import DEFAULT_BAND, Band, Trace, indicators
 from ground.analysis.telemetry import PAPER_FEATURES, TelemetryRun, feature_times_s
 from ground.runlog.splog import SplogError, read_splog
+from paper.indicators import DEFAULT_BAND, Band, Trace, indicators
 
 LOST_PHI_RAD = math.radians(150.0)
-"""A pendulum beyond this is a lost robot (``sim_bridge/desk.py`` LOST_PHI_RAD)."""
+"""A pendulum beyond this is a lost robot (``sim_bridge/desk/experiment.py`` LOST_PHI_RAD)."""
 TRUTH_COLUMNS = ("t_s", "x_m", "xd_m_s", "phi_rad", "motor_torque_nm")
 ESTIMATE_COLUMNS = ("t_s", "x_m", "xd_m_s", "phi_rad", "torque_nm")
 LAG_SEARCH_S = 0.05

@@ -14,8 +14,8 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
-from ground.link import DEFAULT_MASTER, DEFAULT_TIMEOUT_S, Link, LinkOptions
-from ground.mavtypes import read_signing_key
+from ground.mavlink.link import DEFAULT_MASTER, DEFAULT_TIMEOUT_S, Link, LinkOptions
+from ground.mavlink.mavtypes import read_signing_key
 
 PROG = "spherepilot-gcs"
 MAX_TIMEOUT_S = 3600.0

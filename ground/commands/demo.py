@@ -1,6 +1,6 @@
 """``spherepilot-gcs demo``: the simulator and the onboard service as PROCESSES on this machine
 (``python -m sim_bridge.cli serve --truth-log`` and ``python -m onboard run``; never imported),
-one ``run`` through them (``ground.run_command.execute_run``), the truth beside telemetry, and
+one ``run`` through them (``ground.commands.run.execute_run``), the truth beside telemetry, and
 everything stopped in a ``finally``.
 
 After the run the simulator's truth log and the onboard log are read
@@ -29,11 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ground.cli_common import link_options
-from ground.errors import GcsError, InputError
-from ground.link import Link, LinkOptions
-from ground.paramfile import read_params
-from ground.run_command import (
+from ground.commands.common import link_options
+from ground.commands.run import (
     CONTROLLER_NAMES,
     CONTROLLERS,
     StageError,
@@ -44,6 +41,9 @@ from ground.run_command import (
     print_report,
     say,
 )
+from ground.errors import GcsError, InputError
+from ground.mavlink.link import Link, LinkOptions
+from ground.mavlink.paramfile import read_params
 from ground.runlog import RunCatalog, RunLogError
 
 DEMO_START_TIMEOUT_S = 30.0
@@ -249,8 +249,8 @@ def _onboard_log(log_dir: Path) -> Path | None:
 
 def demo_handler(args: argparse.Namespace) -> int:
     """``spherepilot-gcs demo``."""
+    from ground.analysis.run_traces import plot_traced_run
     from ground.analysis.telemetry import TelemetryError
-    from ground.run_traces import plot_traced_run
 
     check_controller(args)
     if getattr(args, "web", False):

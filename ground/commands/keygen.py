@@ -23,9 +23,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ground.cli_common import emit
+from ground.commands.common import emit
 from ground.errors import GcsError, InputError
-from ground.mavtypes import KEY_BYTES
+from ground.mavlink.mavtypes import KEY_BYTES
 
 KEY_MODE = 0o600
 KEY_DIR_MODE = 0o700  # a directory keygen creates for the key

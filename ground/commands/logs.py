@@ -6,11 +6,11 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ground.cli_common import emit, finite
+from ground.analysis.run_traces import plot_traced_run, run_tlog
+from ground.analysis.run_views import export_run_csv, find_run, run_report, run_rows
+from ground.commands.common import emit, finite
+from ground.commands.run import open_catalog
 from ground.errors import GcsError, InputError
-from ground.run_command import open_catalog
-from ground.run_traces import plot_traced_run, run_tlog
-from ground.run_views import export_run_csv, find_run, run_report, run_rows
 from ground.runlog import Run
 
 
@@ -47,8 +47,8 @@ def _first(run: Run, kind: str) -> Path | None:
 
 
 def report_run(args: argparse.Namespace) -> int:
-    from ground.demo_command import add_truth
-    from ground.run_command import format_report
+    from ground.commands.demo import add_truth
+    from ground.commands.run import format_report
 
     with open_catalog(args) as catalog:
         run = find_run(catalog, args.run)
@@ -101,7 +101,7 @@ def compare_runs(args: argparse.Namespace) -> int:
 def add_logs_actions(actions: Any, subcommand: Any) -> None:
     """Register the ``logs`` actions; ``subcommand(actions, name, help, description)`` makes
     one parser with the common options."""
-    from ground.run_command import add_catalog_option
+    from ground.commands.run import add_catalog_option
 
     def make(name: str, help_text: str) -> argparse.ArgumentParser:
         p: argparse.ArgumentParser = subcommand(actions, name, help_text,

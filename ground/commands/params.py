@@ -11,10 +11,10 @@ import fnmatch
 import sys
 from typing import Any
 
-from ground import paramfile
-from ground.cli_common import PROG, emit, progress, vehicle_link
+from ground.commands.common import PROG, emit, progress, vehicle_link
 from ground.errors import EXIT_FAILED, GcsError, InputError
-from ground.params_client import ParamClient, ParamValue, check_name, same_value, shortest
+from ground.mavlink import paramfile
+from ground.mavlink.params_client import ParamClient, ParamValue, check_name, same_value, shortest
 from ground.tables import table
 
 EXIT_OK = 0

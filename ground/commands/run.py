@@ -7,12 +7,12 @@ both directions (``Link.add_listener``), optionally set ``CTL_TYPE``, raise the 
 upload the speed profile (MAV_CMD_DO_CHANGE_SPEED + MAV_CMD_NAV_DELAY, see docs/interfaces.md), arm
 (retrying while the estimator is not ready), AUTO, wait for the mission to end, HOLD, disarm,
 compute the indicators from the tlog and close the run (complete / failed / aborted).
-``run --profile FILE`` does the same with a speed-profile file (``ground.profile``: timed and
-distance segments) instead of an experiment; its indicators are per segment and per run
+``run --profile FILE`` does the same with a speed-profile file (``ground.experiment.profile``:
+timed and distance segments) instead of an experiment; its indicators are per segment and per run
 against the vehicle's own reference (``ground.analysis.profile_metrics``). A refused upload
 (MISSION_ACK with a MAV_MISSION_RESULT) fails the run before anything is armed.
 
-``demo`` (``ground.demo_command``) drives the same :func:`execute_run` against the simulator
+``demo`` (``ground.commands.demo``) drives the same :func:`execute_run` against the simulator
 and the onboard service it starts as processes.
 """
 
@@ -31,17 +31,17 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ground import commands
-from ground.cli_common import PROG, emit, finite, link_options
+from ground.commands.common import PROG, emit, finite, link_options
 from ground.errors import GcsError, InputError, NoReplyError, RefusedError
-from ground.link import Link
-from ground.mavtypes import Message
-from ground.mission_client import MissionClient, MissionItem
-from ground.params_client import ParamClient
-from ground.profile import Profile
+from ground.experiment.profile import Profile
+from ground.mavlink import commands
+from ground.mavlink.link import Link
+from ground.mavlink.mavtypes import Message
+from ground.mavlink.mission_client import MissionClient, MissionItem
+from ground.mavlink.params_client import ParamClient
+from ground.mavlink.statustext import SEVERITY_WARNING
+from ground.mavlink.vehicle_transitions import why_auto_ended
 from ground.runlog import RunCatalog, RunLogError, TlogWriter, default_catalog_path
-from ground.statustext import SEVERITY_WARNING
-from ground.vehicle_transitions import why_auto_ended
 
 CONTROLLERS = {"fai-hsmc": 0, "ahsmc": 1, "hsmc": 2, "pid": 3}
 CONTROLLER_NAMES = {v: k for k, v in CONTROLLERS.items()}
@@ -207,8 +207,8 @@ class _Plan:
 
 
 def _experiment_plan(experiment: int, course: str) -> _Plan:
-    from ground.analysis.metrics import EXPERIMENTS
     from ground.analysis.telemetry import COURSE_FEATURES, telemetry_indicators
+    from paper.indicators import EXPERIMENTS
 
     exp = EXPERIMENTS[experiment]
 
@@ -342,9 +342,9 @@ def execute_run(link: Link, catalog: RunCatalog, experiment: int | None, control
 def format_report(report: dict[str, Any]) -> str:
     """The human report: a profile's segments, or the indicator table beside the paper's
     (with a ``truth`` column and the estimation error when the report has them)."""
-    from ground.analysis.metrics import format_table
-    from ground.analysis.paper import paper_results
     from ground.analysis.profile_metrics import format_profile_report
+    from paper.indicators import format_table
+    from paper.tables import paper_results
 
     truth = report.get("truth")
     if report.get("segments") is not None:

@@ -37,7 +37,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ground.errors import InputError
-from ground.mission_client import MissionItem
+from ground.mavlink.mission_client import MissionItem
 
 MAX_SEGMENTS = 256
 """512 mission items, the SpherePilot vehicle's mission size."""

@@ -1,4 +1,4 @@
-"""Vehicle commands (arm, disarm, mode, speed, stop) over :class:`~ground.link.Link`.
+"""Vehicle commands (arm, disarm, mode, speed, stop) over :class:`~ground.mavlink.link.Link`.
 
 Mode names are resolved per vehicle type with pymavlink's ArduPilot tables, as MAVProxy does
 (Rover: HOLD 4, GUIDED 15, AUTO 10; a Copter's GUIDED is 4). Every refusal raises
@@ -15,8 +15,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ground.errors import InputError, RefusedError
-from ground.link import Link
-from ground.mavtypes import CommandReply, Message, enum_name
+from ground.mavlink.link import Link
+from ground.mavlink.mavtypes import CommandReply, Message, enum_name
 
 FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2: skip the checks
 SPEED_TYPE_GROUND = 1.0

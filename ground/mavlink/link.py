@@ -11,7 +11,7 @@ GCS heartbeat of our own, commands with COMMAND_ACK matching, STATUSTEXT history
 - Receiving happens in the caller's thread: every wait goes through :meth:`Link.recv`, which
   records STATUSTEXTs and heartbeats and hands each message to the listeners (e.g. a tlog).
   One lock covers every send and every parse (sequence numbers, signing timestamps).
-- Incoming signatures are checked by :class:`ground.signing.SignatureGuard`, not pymavlink:
+- Incoming signatures are checked by :class:`ground.mavlink.signing.SignatureGuard`, not pymavlink:
   signature first, then the timestamp (per stream, never far ahead of our clock).
 """
 
@@ -30,7 +30,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ground.errors import InputError, LinkError, NoReplyError, NoVehicleError
-from ground.mavtypes import (
+from ground.mavlink.mavtypes import (
     CommandReply,
     Message,
     Vehicle,
@@ -38,9 +38,9 @@ from ground.mavtypes import (
     frame_signed,
     is_vehicle_heartbeat,
 )
-from ground.signing import DEFAULT_FUTURE_S, GuardedMAVLink, SignatureGuard, Verdict
-from ground.signing import signing_ticks as signing_ticks
-from ground.statustext import SEVERITY_WARNING, StatusText, StatusTexts
+from ground.mavlink.signing import DEFAULT_FUTURE_S, GuardedMAVLink, SignatureGuard, Verdict
+from ground.mavlink.signing import signing_ticks as signing_ticks
+from ground.mavlink.statustext import SEVERITY_WARNING, StatusText, StatusTexts
 
 DEFAULT_MASTER = "udpin:127.0.0.1:14550"
 DEFAULT_TIMEOUT_S = 5.0

@@ -9,7 +9,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ground.errors import InputError
-from ground.statustext import StatusText
+from ground.mavlink.statustext import StatusText
 
 KEY_BYTES = 32
 Message = Any  # a pymavlink MAVLink_message

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ground.errors import NoReplyError, RefusedError
-from ground.link import Link
-from ground.mavtypes import Message, enum_name
+from ground.mavlink.link import Link
+from ground.mavlink.mavtypes import Message, enum_name
 
 TYPE_MISSION = mavlink2.MAV_MISSION_TYPE_MISSION
 ITEM_TIMEOUT_S = 1.0

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ground.errors import InputError
-from ground.params_client import ID_CHARS, float32, same_value, shortest
+from ground.mavlink.params_client import ID_CHARS, float32, same_value, shortest
 
 
 def format_value(value: float) -> str:

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ground.errors import InputError, NoReplyError, RefusedError
-from ground.link import Link
-from ground.mavtypes import Message, enum_name
+from ground.mavlink.link import Link
+from ground.mavlink.mavtypes import Message, enum_name
 
 ID_CHARS = 16
 REAL32 = mavlink2.MAV_PARAM_TYPE_REAL32

@@ -16,10 +16,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ground.commands import mode_label
-from ground.link import Link
-from ground.mavtypes import Message, enum_name
-from ground.statustext import StatusText
+from ground.mavlink.commands import mode_label
+from ground.mavlink.link import Link
+from ground.mavlink.mavtypes import Message, enum_name
+from ground.mavlink.statustext import StatusText
 from ground.tables import pairs, table
 
 WANTED = ("HEARTBEAT", "SYS_STATUS", "ATTITUDE", "GPS_RAW_INT", "LOCAL_POSITION_NED")

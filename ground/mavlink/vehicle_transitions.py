@@ -13,7 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from ground.statustext import StatusText
+from ground.mavlink.statustext import StatusText
 
 _MODE_CHANGE = re.compile(r"Mode (?P<old>[A-Z_]+)->(?P<new>[A-Z_]+): (?P<cause>.+)")
 _DISARMED = re.compile(r"Disarmed: (?P<cause>.+)")

@@ -1,4 +1,4 @@
 """The browser ground station (``spherepilot-gcs web``): a Starlette app on the same core as the
-command line (``ground.link``, ``ground.commands``, ``ground.status``, ``ground.run_command``,
-``ground.run_views``), live telemetry over server-sent events, uPlot charts vendored in
-``static/vendor`` (MIT, its licence beside it)."""
+command line (``ground.mavlink.link``, ``ground.mavlink.commands``, ``ground.mavlink.status``,
+``ground.commands.run``, ``ground.analysis.run_views``), live telemetry over server-sent events,
+uPlot charts vendored in ``static/vendor`` (MIT, its licence beside it)."""

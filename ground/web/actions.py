@@ -1,5 +1,5 @@
 """What the Fly page asks of the vehicle, each through the command line's own function
-(``ground.commands``, ``ground.run_command.execute_run``), and the answer it shows: the
+(``ground.mavlink.commands``, ``ground.commands.run.execute_run``), and the answer it shows: the
 COMMAND_ACK's result and the vehicle's text."""
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ground import commands
+from ground.commands.run import CONTROLLERS, execute_run
 from ground.errors import GcsError, InputError, NoReplyError, RefusedError
-from ground.link import Link
-from ground.mavtypes import CommandReply, command_name
-from ground.profile import Profile, ProfileError, parse_profile
-from ground.run_command import CONTROLLERS, execute_run
+from ground.experiment.profile import Profile, ProfileError, parse_profile
+from ground.mavlink import commands
+from ground.mavlink.link import Link
+from ground.mavlink.mavtypes import CommandReply, command_name
 from ground.runlog import RunCatalog
 
 Answer = dict[str, Any]

@@ -9,8 +9,8 @@ import threading
 from collections import deque
 from typing import Any
 
-from ground.link import Link
-from ground.mavtypes import Message
+from ground.mavlink.link import Link
+from ground.mavlink.mavtypes import Message
 
 BUFFER_SAMPLES = 3000  # a minute at 50 Hz
 SAMPLE_FIELDS = ("seq", "t_s", "x_m", "x_ref_m", "v_m_s", "v_ref_m_s", "phi_rad",
@@ -24,7 +24,7 @@ def _number(value: float) -> float | None:
 
 
 class LiveRecorder:
-    """A :class:`~ground.link.Link` listener keeping the last ``BUFFER_SAMPLES`` rows
+    """A :class:`~ground.mavlink.link.Link` listener keeping the last ``BUFFER_SAMPLES`` rows
     (``SAMPLE_FIELDS``; ``t_s`` is the vehicle's time since boot); thread-safe."""
 
     def __init__(self, link: Link, maxlen: int = BUFFER_SAMPLES) -> None:

@@ -1,5 +1,6 @@
 """The Runs page's JSON and downloads, over the catalog of ``logs list`` through the same
-functions (``ground.run_views``): ``/api/runs`` is ``logs list --json``, ``/api/runs/ID`` is
+functions (``ground.analysis.run_views``): ``/api/runs`` is ``logs list --json``,
+``/api/runs/ID`` is
 ``logs show --json``, ``/api/compare`` is ``logs compare --json`` (plus its text table)."""
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Route
 
-from ground.cli_common import finite
+from ground.analysis.run_traces import run_tlog
+from ground.analysis.run_views import export_run_csv, find_run, run_report, run_rows
+from ground.commands.common import finite
 from ground.errors import GcsError, InputError
-from ground.run_traces import run_tlog
-from ground.run_views import export_run_csv, find_run, run_report, run_rows
 from ground.runlog import RunCatalog, RunLogError
 
 MAX_LISTED = 500
@@ -53,7 +54,7 @@ def show_doc(path: Path, run_id: str) -> dict[str, Any]:
 
 def report_doc(path: Path, run_id: str) -> dict[str, Any]:
     """The run's indicators and the paper's for its experiment and controller (or None)."""
-    from ground.analysis.paper import paper_results
+    from paper.tables import paper_results
 
     with _catalog(path) as catalog:
         run = find_run(catalog, run_id)
@@ -65,8 +66,8 @@ def report_doc(path: Path, run_id: str) -> dict[str, Any]:
 def trace_doc(path: Path, run_id: str) -> dict[str, Any]:
     """The run as telemetry saw it (t from the start, x from the start position) and the
     times it reached the paper's course features."""
+    from ground.analysis.run_traces import traced_run
     from ground.analysis.telemetry import PAPER_FEATURES, TelemetryError, feature_times_s
-    from ground.run_traces import traced_run
 
     with _catalog(path) as catalog:
         run = find_run(catalog, run_id)

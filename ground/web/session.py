@@ -1,6 +1,6 @@
 """The browser view's one MAVLink link: a worker thread owns it, receives telemetry between
 actions and runs the queued actions (commands, runs) one at a time, so every message passes
-through the same :class:`~ground.link.Link` listeners as on the command line."""
+through the same :class:`~ground.mavlink.link.Link` listeners as on the command line."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
+from ground.commands.run import raise_stream_rates
 from ground.errors import GcsError, NoVehicleError
-from ground.link import Link, LinkOptions
-from ground.run_command import raise_stream_rates
-from ground.status import TelemetryCache, collect, current_status
+from ground.mavlink.link import Link, LinkOptions
+from ground.mavlink.status import TelemetryCache, collect, current_status
 from ground.web.live import LiveRecorder
 
 PUMP_S = 0.05

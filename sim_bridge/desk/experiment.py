@@ -1,11 +1,11 @@
 """Desk experiments: a controller wired to the simulated robot in-process (no sockets, no
 clocks).
 
-The composition root for in-process runs: a rig of :mod:`sim_bridge.desk_rigs` (the plant with
+The composition root for in-process runs: a rig of :mod:`sim_bridge.desk.rigs` (the plant with
 ideal sensing, or the emulated robot seen through the onboard Kalman filter), a controller of
-:mod:`onboard.control`, and the indicators of :mod:`ground.analysis.metrics`, always computed on
+:mod:`onboard.control`, and the indicators of :mod:`paper.indicators`, always computed on
 the TRUE motion; a noisy run also reports its estimate against the truth
-(:mod:`sim_bridge.estimation_error`).
+(:mod:`sim_bridge.desk.estimation_error`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ground.analysis.metrics import (
+from onboard.control.base import Controller
+from onboard.model import NominalModel
+from onboard.msgs import Reference
+from paper.indicators import (
     EXPERIMENTS,
     Band,
     Experiment,
@@ -24,13 +27,10 @@ from ground.analysis.metrics import (
     indicators,
     reach_time_s,
 )
-from onboard.control.base import Controller
-from onboard.model import NominalModel
-from onboard.msgs import Reference
-from sim_bridge.desk_rigs import IdealRig, Rig, SensedRig
-from sim_bridge.estimation_error import EstimationErrorLog
+from sim_bridge.desk.estimation_error import EstimationErrorLog
+from sim_bridge.desk.rigs import IdealRig, Rig, SensedRig
 from sim_bridge.plant import Course, PlantParams
-from sim_bridge.simulation import SimConfig
+from sim_bridge.service.simulation import SimConfig
 
 LOST_PHI_RAD = math.radians(150.0)
 

@@ -2,9 +2,9 @@
 
 A :class:`GridJob` is plain data (controller name, preset, settings, :class:`DeskSetup`), so it
 pickles to a worker process; each worker builds its own controller and rig, runs
-:func:`~sim_bridge.desk.run_experiment` and sends back the indicator report (and, if asked, the
-trace for plotting). Results come back in job order, so a run is reproducible whatever the
-number of workers.
+:func:`~sim_bridge.desk.experiment.run_experiment` and sends back the indicator report (and, if
+asked, the trace for plotting). Results come back in job order, so a run is reproducible whatever
+the number of workers.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
-from ground.analysis.metrics import Trace
 from onboard.control.gains_file import load_gains_file
 from onboard.control.registry import make_controller
-from sim_bridge.desk import DeskSetup, run_experiment
+from paper.indicators import Trace
+from sim_bridge.desk.experiment import DeskSetup, run_experiment
 
 Settings = tuple[tuple[str, Any], ...]
 

@@ -19,7 +19,7 @@ from onboard.protocols.xbus import ImuSample, XbusDeframer
 from onboard.sensor_inputs import SensorInputs
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.plant import Course, Plant, PlantParams, PlantState
-from sim_bridge.simulation import LONG_AXIS_NODE, SimConfig, Simulation
+from sim_bridge.service.simulation import LONG_AXIS_NODE, SimConfig, Simulation
 
 TWO_PI = 2.0 * math.pi
 WARM_UP_MAX_S = 10.0  # the estimator must be ready within this, or the run is refused
@@ -52,7 +52,7 @@ class IdealRig:
 
 
 class SensedRig:
-    """The emulated robot of :class:`~sim_bridge.simulation.Simulation` with the onboard
+    """The emulated robot of :class:`~sim_bridge.service.simulation.Simulation` with the onboard
     estimator in the loop: torque goes out as a CANSimple frame, encoder frames, Xbus and NMEA
     bytes come back and are decoded with the project's codecs, exactly as on the robot.
 

@@ -1,8 +1,8 @@
 """The simulator service (``spherepilot-sim serve``): the composition root of the simulator.
 
 Wires a vcan hub CHILD PROCESS and this process's python-can client of it (or, with
-``BridgeConfig.can``, any python-can bus: :mod:`sim_bridge.sim_can`), the
-:class:`~sim_bridge.simulation.Simulation` (plant, course, drives, IMU, RTK, faults), two
+``BridgeConfig.can``, any python-can bus: :mod:`sim_bridge.service.sim_can`), the
+:class:`~sim_bridge.service.simulation.Simulation` (plant, course, drives, IMU, RTK, faults), two
 pseudo-terminals and a clock, then publishes the endpoints (docs/interfaces.md)::
 
     {"can": {"interface": "spherepilot_vcan", "channel": "127.0.0.1:PORT"},
@@ -33,7 +33,8 @@ Clocks (one thread, no GIL contention; the hub runs in its own process):
   freezes the world, so the drives' watchdogs act as on the robot (counted in ``free_runs``
   and ``free_steps``).
 
-``truth_log_path``: every step's true state (:data:`~sim_bridge.simulation.TRUTH_COLUMNS`, then
+``truth_log_path``: every step's true state
+(:data:`~sim_bridge.service.simulation.TRUTH_COLUMNS`, then
 ``mono_s``: ``time.monotonic()`` at the step, the clock the onboard log's ``mono_s`` shares) in
 an onboard-format ``.splog`` (:mod:`onboard.log`), for tests that need the ground truth.
 """
@@ -57,9 +58,9 @@ from onboard.fileio import write_atomically
 from onboard.log import LogFormatError, LogWriter
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.emulators.pty import PtyPort
-from sim_bridge.hub_process import HubProcess, HubStartError
-from sim_bridge.sim_can import DriveBus, SimCanBus
-from sim_bridge.simulation import TRUTH_COLUMNS, SimConfig, Simulation, StepOutput
+from sim_bridge.service.hub_process import HubProcess, HubStartError
+from sim_bridge.service.sim_can import DriveBus, SimCanBus
+from sim_bridge.service.simulation import TRUTH_COLUMNS, SimConfig, Simulation, StepOutput
 from sim_bridge.vcan import VirtualCanBus
 
 LOG = logging.getLogger(__name__)

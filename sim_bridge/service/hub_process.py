@@ -1,7 +1,8 @@
 """The vcan hub as a CHILD PROCESS of the simulator (its own GIL: no added latency from the
 simulator's busy loop), tied to the parent's life.
 
-``python -m sim_bridge.hub_process PARENT_PID`` asks Linux to SIGTERM it when the parent dies
+``python -m sim_bridge.service.hub_process PARENT_PID`` asks Linux to SIGTERM it when the parent
+dies
 (``prctl(PR_SET_PDEATHSIG)``; elsewhere it only checks the parent at start), then runs
 ``python -m sim_bridge.vcan --port 0 --json``. :class:`HubProcess` starts it in its own
 process group (a terminal's Ctrl-C reaches the simulator, which then stops the hub itself).
@@ -47,7 +48,7 @@ class HubProcess:
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "sim_bridge.hub_process", str(os.getpid())],
+            [sys.executable, "-m", "sim_bridge.service.hub_process", str(os.getpid())],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, env=env, process_group=0,
         )
         assert self._proc.stdout is not None
@@ -96,7 +97,8 @@ def _die_with_parent(parent_pid: int) -> None:
 def main(argv: list[str]) -> int:
     """Child entry point: ``PARENT_PID`` then optional extra hub arguments."""
     if not argv or not argv[0].isdigit():
-        print("usage: python -m sim_bridge.hub_process PARENT_PID [hub args]", file=sys.stderr)
+        print("usage: python -m sim_bridge.service.hub_process PARENT_PID [hub args]",
+              file=sys.stderr)
         return 2
     _die_with_parent(int(argv[0]))
     from sim_bridge.vcan.__main__ import main as hub_main

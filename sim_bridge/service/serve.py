@@ -14,8 +14,8 @@ gone S wall seconds without a torque command, time goes on by itself (as for a r
 computer died: the drives' watchdogs then act). ``--truth-log FILE``: the plant's true state
 every step as a ``.splog``. ``--can-interface``/``--can-channel`` (or the ``[can]`` table of
 ``--config FILE``) put the emulated drives on that python-can bus instead of the built-in hub
-(:mod:`sim_bridge.sim_can`).
-Fault flags and the fault file: :mod:`sim_bridge.faults`.
+(:mod:`sim_bridge.service.sim_can`).
+Fault flags and the fault file: :mod:`sim_bridge.service.faults`.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from sim_bridge.faults import FaultConfig, FaultConfigError, faults_from_flags, load_faults
-from sim_bridge.simulation import COURSES, SimConfig
+from sim_bridge.service.faults import FaultConfig, FaultConfigError, faults_from_flags, load_faults
+from sim_bridge.service.simulation import COURSES, SimConfig
 
 
 def _positive(text: str) -> float:
@@ -91,7 +91,7 @@ def add_serve_parser(sub: Any) -> None:
                         "'ip link' sets it)")
     p.add_argument("--log-level", default="INFO",
                    choices=("DEBUG", "INFO", "WARNING", "ERROR"))
-    f = p.add_argument_group("fault injection (simulated seconds; see sim_bridge.faults)")
+    f = p.add_argument_group("fault injection (simulated seconds; see sim_bridge.service.faults)")
     f.add_argument("--faults", type=Path, metavar="FILE", help="a fault TOML file")
     f.add_argument("--can-drop-rate", type=_rate, metavar="P",
                    help="drop this fraction of CAN frames in both directions")
@@ -125,8 +125,8 @@ def faults_from_args(args: argparse.Namespace) -> FaultConfig:
 
 def serve(args: argparse.Namespace) -> int:
     """Run the service; the exit status."""
-    from sim_bridge.bridge import Bridge, BridgeConfig, BridgeError
-    from sim_bridge.sim_can import SimCanConfigError, bus_from_options
+    from sim_bridge.service.bridge import Bridge, BridgeConfig, BridgeError
+    from sim_bridge.service.sim_can import SimCanConfigError, bus_from_options
 
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s: %(message)s")

@@ -2,7 +2,7 @@
 a shared battery, the IMU and the RTK receiver, and the scheduled faults.
 
 :class:`Simulation` is deterministic for a seed: the same frames in give the same frames and
-bytes out. The bridge (:mod:`sim_bridge.bridge`) moves them to the CAN bus and the ptys and
+bytes out. The bridge (:mod:`sim_bridge.service.bridge`) moves them to the CAN bus and the ptys and
 decides when to :meth:`Simulation.step` (wall-clock deadlines or one step per torque command).
 Simulated time is ``step_index / rate_hz`` (an integer count: no drift).
 """
@@ -20,8 +20,8 @@ from sim_bridge.emulators.drive import DriveConfig, DriveEmulator, Frame
 from sim_bridge.emulators.imu import ImuConfig, ImuEmulator
 from sim_bridge.emulators.motion import MotionHistory
 from sim_bridge.emulators.rtk import RtkConfig, RtkEmulator
-from sim_bridge.faults import FaultConfig
 from sim_bridge.plant import Course, Plant, PlantParams, PlantState
+from sim_bridge.service.faults import FaultConfig
 
 _EPS_S = 1e-9
 LONG_AXIS_NODE = 0

@@ -17,12 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
-from ground.analysis.metrics import Trace
-from ground.analysis.text_table import fixed, num, render_table
 from onboard.control.gains_file import load_gains_file
-from sim_bridge.desk import DeskSetup
-from sim_bridge.desk_grid import GridJob, GridResult, Settings, run_grid, stderr_progress
-from sim_bridge.study_common import StudyUsageError, check_workers, dump_json
+from paper.indicators import Trace
+from paper.text_table import fixed, num, render_table
+from sim_bridge.desk.experiment import DeskSetup
+from sim_bridge.desk.grid import GridJob, GridResult, Settings, run_grid, stderr_progress
+from sim_bridge.studies.common import StudyUsageError, check_workers, dump_json
 
 
 @dataclass(frozen=True, slots=True)
@@ -173,7 +173,7 @@ def ablation_table(document: Mapping[str, Any]) -> str:
 def write_ablation_figures(results: Mapping[str, list[GridResult]], out_dir: str | Path,
                            prefix: str = "ablate") -> list[Path]:
     """Per experiment, small multiples of e_x(t): each variant against the base."""
-    from ground.analysis.plots_multiples import plot_error_multiples
+    from sim_bridge.studies.plots_multiples import plot_error_multiples
 
     paths = []
     for i, base in enumerate(results[BASE]):
@@ -192,7 +192,7 @@ def write_ablation_figures(results: Mapping[str, list[GridResult]], out_dir: str
 
 
 def main(args: argparse.Namespace) -> int:
-    """``spherepilot-sim ablate`` (parser in :mod:`sim_bridge.study_cli`)."""
+    """``spherepilot-sim ablate`` (parser in :mod:`sim_bridge.studies.cli`)."""
     variants = select_variants(args.variants)
     experiments = list(dict.fromkeys(args.exp))
     results = run_ablation(experiments, variants, gains_file=args.gains, workers=args.workers,

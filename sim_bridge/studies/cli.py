@@ -11,7 +11,7 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-from sim_bridge.study_common import add_common
+from sim_bridge.studies.common import add_common
 
 DEFAULT_SPEEDS_M_S = (3.0, 3.5, 4.0, 5.0, 6.0, 8.0)
 

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from sim_bridge.desk_grid import Gains
+    from sim_bridge.desk.grid import Gains
 
 PAPER_EXPERIMENTS = (1, 2, 3)
 CONTROLLER_ORDER = ("fai-hsmc", "ahsmc", "hsmc", "pid")
@@ -45,7 +45,7 @@ def check_workers(workers: int | None) -> int | None:
 
 def controller_gains(names: Sequence[str], gains_dir: str | None) -> dict[str, Gains]:
     """Gains per controller: ``gains_dir/<name>.toml`` when it exists, else the default."""
-    from sim_bridge.desk_grid import gains_from_dir
+    from sim_bridge.desk.grid import gains_from_dir
 
     if gains_dir is not None and not os.path.isdir(gains_dir):
         raise StudyUsageError(f"--gains-dir {gains_dir}: no such directory")

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sim_bridge.desk import DeskSetup, desk_experiment
-from sim_bridge.desk_grid import Gains, GridJob, GridResult, run_grid, stderr_progress
-from sim_bridge.study_common import (
+from sim_bridge.desk.experiment import DeskSetup, desk_experiment
+from sim_bridge.desk.grid import Gains, GridJob, GridResult, run_grid, stderr_progress
+from sim_bridge.studies.common import (
     check_controllers,
     check_workers,
     controller_gains,
@@ -69,8 +69,8 @@ def reports(run: CompareRun) -> list[dict[str, Any]]:
 
 def compare_document(run: CompareRun) -> dict[str, Any]:
     """The ``--json`` document: ``{"rows": [...], "improvement": [...]}``."""
-    from ground.analysis.improvement import improvement
-    from ground.analysis.paper import paper_results
+    from paper.tables import paper_results
+    from sim_bridge.studies.improvement import improvement
 
     paper = paper_results()
     ours = reports(run)
@@ -87,9 +87,9 @@ def experiment_title(experiment: int) -> str:
 
 def compare_text(run: CompareRun, document: Mapping[str, Any] | None = None) -> str:
     """Tables 2-4 (one per experiment) and Table 5, as text."""
-    from ground.analysis.improvement import improvement_table
-    from ground.analysis.metrics import format_table
-    from ground.analysis.paper import paper_results
+    from paper.indicators import format_table
+    from paper.tables import paper_results
+    from sim_bridge.studies.improvement import improvement_table
 
     document = document or compare_document(run)
     ours = [row["ours"] for row in document["rows"]]
@@ -107,7 +107,7 @@ def write_compare_figures(run: CompareRun, out_dir: str | Path,
                           prefix: str = "compare") -> list[Path]:
     """One 4-panel PNG per experiment (e_x, e_phi, speed, torque; controllers overlaid), like
     the paper's Fig. 6-9: ``<out_dir>/<prefix>-exp<N>.png``."""
-    from ground.analysis.plots import plot_traces
+    from paper.plots import plot_traces
 
     paths = []
     for exp in dict.fromkeys(r.job.setup.experiment for r in run.results):
@@ -124,7 +124,7 @@ def write_compare_figures(run: CompareRun, out_dir: str | Path,
 
 
 def main(args: argparse.Namespace) -> int:
-    """``spherepilot-sim compare`` (parser in :mod:`sim_bridge.study_cli`)."""
+    """``spherepilot-sim compare`` (parser in :mod:`sim_bridge.studies.cli`)."""
     run = run_compare(args.exp, args.controllers, gains_dir=args.gains_dir,  # progress: stderr
                       workers=args.workers, keep_traces=bool(args.out), quiet=False)
     document = compare_document(run)

@@ -25,10 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from ground.analysis.text_table import render_table
 from onboard.fractional import make_operator
-from sim_bridge.desk import DeskSetup
-from sim_bridge.desk_grid import GridJob, run_grid, stderr_progress
+from paper.text_table import render_table
+from sim_bridge.desk.experiment import DeskSetup
+from sim_bridge.desk.grid import GridJob, run_grid, stderr_progress
 
 DT_S = 0.002
 RUN_S = 20.0

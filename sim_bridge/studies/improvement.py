@@ -1,6 +1,6 @@
 """Table 5 side by side: F-AIHSMC's improvement over each baseline in our runs and in the paper.
 
-Both columns use :func:`ground.analysis.compare.compare` (``(baseline - fai) / baseline``), the
+Both columns use :func:`paper.table5.compare` (``(baseline - fai) / baseline``), the
 paper's from its Tables 2-4 (which reproduces its printed Table 5), so the arithmetic is one.
 """
 
@@ -9,9 +9,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from ground.analysis.compare import compare
-from ground.analysis.paper import PaperResults
-from ground.analysis.text_table import pct_cell, render_table
+from paper.table5 import compare
+from paper.tables import PaperResults
+from paper.text_table import pct_cell, render_table
 
 _LABELS = {"t_r_s": "t_r", "ex_max_m": "e_x max", "ex_rmse_m": "e_x RMSE",
            "ephi_max_rad": "e_phi max", "ephi_rmse_rad": "e_phi RMSE",

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ground.analysis.metrics import Trace
-from ground.analysis.plots import save_figure
+from paper.indicators import Trace
+from paper.plots import save_figure
 
 
 def plot_error_multiples(base: Trace, traces: Mapping[str, Trace], path: str | Path, *,

@@ -10,7 +10,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ground.analysis.plots import save_figure
+from paper.plots import save_figure
 
 _PANELS = (("failure_rate", "failure rate"), ("t_r_s", "t_r (s), converged runs"),
            ("ex_rmse1_m", "stage-1 e_x RMSE (m)"), ("tau_tv_nm_per_s", "tau TV (N m/s)"))

@@ -9,8 +9,9 @@ Three families: the first two so that a failure can be attributed, the third as 
 - ``combined``: both at once (sample ``i``'s robot and course with sample ``i``'s sensor noise),
   the onboard model and estimator still nominal.
 
-Each (family, controller, speed) runs the same samples (:mod:`sim_bridge.robustness_sampling`).
-Speeds other than 3, 3.5 and 4 m/s use :func:`sim_bridge.desk.experiment_at_speed`. Reported:
+Each (family, controller, speed) runs the same samples
+(:mod:`sim_bridge.studies.robustness_sampling`). Speeds other than 3, 3.5 and 4 m/s use
+:func:`sim_bridge.desk.experiment.experiment_at_speed`. Reported:
 failure rate (stage 1 not converged, lost runs included), loss rate (pendulum past 150 deg)
 and when the losses happened (``lost_at_s``), and mean, std, 10th and 90th percentile of t_r
 (over converged runs), stage-1 and stage-2 e_x RMSE and tau TV (over runs not lost).
@@ -25,19 +26,19 @@ from typing import Any
 
 import numpy as np
 
-from ground.analysis.compare import improvement_pct
-from ground.analysis.text_table import num, pct_cell, render_table
-from sim_bridge.desk import DeskSetup, experiment_at_speed
-from sim_bridge.desk_grid import Gains, GridJob, GridResult, run_grid, stderr_progress
-from sim_bridge.estimation_error import ERRORS, SENSORS
-from sim_bridge.robustness_sampling import Sample, Spread, draw_samples
-from sim_bridge.study_common import (
+from paper.table5 import improvement_pct
+from paper.text_table import num, pct_cell, render_table
+from sim_bridge.desk.estimation_error import ERRORS, SENSORS
+from sim_bridge.desk.experiment import DeskSetup, experiment_at_speed
+from sim_bridge.desk.grid import Gains, GridJob, GridResult, run_grid, stderr_progress
+from sim_bridge.studies.common import (
     StudyUsageError,
     check_controllers,
     check_workers,
     controller_gains,
     dump_json,
 )
+from sim_bridge.studies.robustness_sampling import Sample, Spread, draw_samples
 
 DEFAULT_FAMILIES = ("plant", "noise")
 METRICS = (("t_r_s", "t_r (s)"), ("ex_rmse1_m", "e_x RMSE 1 (m)"),
@@ -223,13 +224,13 @@ def _error_cell(e: Mapping[str, float]) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    """``spherepilot-sim robustness`` (parser in :mod:`sim_bridge.study_cli`)."""
+    """``spherepilot-sim robustness`` (parser in :mod:`sim_bridge.studies.cli`)."""
     document = run_robustness(args.controllers, args.speeds, args.seeds,
                               families=args.families, seed=args.seed, gains_dir=args.gains_dir,
                               workers=args.workers, quiet=False)  # stderr, with --json too
     paths = []
     if args.out:
-        from ground.analysis.plots_sweep import plot_speed_sweep
+        from sim_bridge.studies.plots_sweep import plot_speed_sweep
 
         paths.append(plot_speed_sweep(document["cells"], f"{args.out}/robustness-speed.png"))
     if args.json:

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from onboard.control.registry import CONTROLLER_NAMES, make_controller
-from sim_bridge.desk import DeskSetup, run_experiment
+from sim_bridge.desk.experiment import DeskSetup, run_experiment
 
 pytestmark = pytest.mark.slow
 

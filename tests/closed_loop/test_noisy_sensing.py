@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from onboard.control.registry import make_controller
-from sim_bridge.desk import DeskSetup, run_experiment
+from sim_bridge.desk.experiment import DeskSetup, run_experiment
 
 pytestmark = pytest.mark.slow
 

@@ -16,9 +16,9 @@ import threading
 from pathlib import Path
 
 from onboard.cli import main as onboard_main
-from sim_bridge.bridge import Bridge, BridgeConfig
-from sim_bridge.sim_can import SimCanBus
-from sim_bridge.simulation import SimConfig
+from sim_bridge.service.bridge import Bridge, BridgeConfig
+from sim_bridge.service.sim_can import SimCanBus
+from sim_bridge.service.simulation import SimConfig
 
 
 def main(argv: list[str]) -> int:

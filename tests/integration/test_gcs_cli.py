@@ -21,8 +21,8 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ground.link import Link, LinkOptions
-from ground.mission_client import MissionClient, MissionItem
+from ground.mavlink.link import Link, LinkOptions
+from ground.mavlink.mission_client import MissionClient, MissionItem
 
 FIRST_CONTACT_S = "20"  # the onboard service needs a few seconds to come up
 

@@ -11,7 +11,7 @@ import pytest
 from onboard.control.gains_file import load_gains_file
 from onboard.control.registry import make_controller
 from onboard.estimation import Fusion
-from sim_bridge.desk import DeskSetup, run_experiment
+from sim_bridge.desk.experiment import DeskSetup, run_experiment
 
 from .conftest import settled_estimator
 

@@ -13,8 +13,8 @@ from typing import Any
 import pytest
 
 from ground.cli import main
-from ground.keygen import passphrase_key, write_key
-from ground.mavtypes import read_signing_key
+from ground.commands.keygen import passphrase_key, write_key
+from ground.mavlink.mavtypes import read_signing_key
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:

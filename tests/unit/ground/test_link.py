@@ -10,11 +10,11 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ground import commands
 from ground.errors import NoReplyError, NoVehicleError, RefusedError
-from ground.link import Link, LinkOptions
-from ground.mission_client import MissionClient, MissionItem
-from ground.params_client import ParamClient
+from ground.mavlink import commands
+from ground.mavlink.link import Link, LinkOptions
+from ground.mavlink.mission_client import MissionClient, MissionItem
+from ground.mavlink.params_client import ParamClient
 
 Factory = Callable[..., Any]
 

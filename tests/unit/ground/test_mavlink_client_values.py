@@ -11,11 +11,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ground import paramfile
-from ground.commands import ModeRequest, parse_speed
 from ground.errors import InputError
-from ground.params_client import float32, same_value, shortest
-from ground.statustext import StatusTexts
+from ground.mavlink import paramfile
+from ground.mavlink.commands import ModeRequest, parse_speed
+from ground.mavlink.params_client import float32, same_value, shortest
+from ground.mavlink.statustext import StatusTexts
 
 PACKER = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
 

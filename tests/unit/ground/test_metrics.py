@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ground.analysis.metrics import (
+from paper.indicators import (
     EXPERIMENTS,
     Band,
     Trace,
@@ -20,7 +20,7 @@ from ground.analysis.metrics import (
     savgol_smooth,
     stage_indicators,
 )
-from ground.analysis.paper import paper_results
+from paper.tables import paper_results
 
 DT = 0.002
 PAPER_FEATURES = {"D1": 45.0, "D2": 47.0, "D3": 52.0}

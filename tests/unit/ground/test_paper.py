@@ -6,7 +6,7 @@ from importlib import resources
 
 import pytest
 
-from ground.analysis.paper import paper_results, parse_paper_tables
+from paper.tables import paper_results, parse_paper_tables
 
 STAGE_KEYS = {"t_r_s", "ex_max_m", "ex_rmse_m", "ephi_max_rad", "ephi_rmse_rad"}
 

@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ground.analysis.metrics import DEFAULT_BAND, convergence_time_s
 from ground.analysis.profile_metrics import format_profile_report, profile_indicators
 from ground.cli import main
-from ground.profile import MAX_SEGMENTS, Profile, ProfileError, Segment, load_profile
+from ground.experiment.profile import MAX_SEGMENTS, Profile, ProfileError, Segment, load_profile
 from ground.runlog import RunCatalog, TlogWriter
 from onboard.mavlink import mission_codec  # the vehicle's decoder (tests may import onboard)
 from onboard.modes import Mission, SpeedSegment
+from paper.indicators import DEFAULT_BAND, convergence_time_s
 
 EXAMPLE = """name = "step 3 then 4 m/s"
 [[segment]]

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from ground.analysis.metrics import format_table
-from ground.analysis.paper import paper_results
+from paper.indicators import format_table
+from paper.tables import paper_results
 
 
 def report(t_r2: dict[str, float | None], **extra: Any) -> dict[str, Any]:

@@ -9,9 +9,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ground.link import Link, LinkOptions, signing_ticks
-from ground.mission_client import MissionClient, MissionItem
-from ground.params_client import ParamClient
+from ground.mavlink.link import Link, LinkOptions, signing_ticks
+from ground.mavlink.mission_client import MissionClient, MissionItem
+from ground.mavlink.params_client import ParamClient
 
 KEY = hashlib.sha256(b"spherepilot").digest()
 

@@ -9,8 +9,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ground.link import Link, LinkOptions
-from ground.signing import GuardedMAVLink, SignatureGuard, Verdict, signing_ticks
+from ground.mavlink.link import Link, LinkOptions
+from ground.mavlink.signing import GuardedMAVLink, SignatureGuard, Verdict, signing_ticks
 
 KEY = hashlib.sha256(b"spherepilot").digest()
 OTHER = hashlib.sha256(b"forger").digest()

@@ -12,8 +12,6 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from ground.analysis.metrics import EXPERIMENTS, Trace, indicators
-from ground.analysis.paper import paper_results
 from ground.analysis.telemetry import (
     PAPER_FEATURES,
     TelemetryError,
@@ -25,6 +23,8 @@ from ground.analysis.telemetry import (
     telemetry_indicators,
 )
 from ground.runlog import TlogWriter
+from paper.indicators import EXPERIMENTS, Trace, indicators
+from paper.tables import paper_results
 
 TICK_S = 0.002  # the vehicle's 500 Hz loop: telemetry is stamped on its ticks
 T0_S = 12.346  # vehicle time (since boot) of the AUTO mission start, on a tick

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ground.analysis.metrics import EXPERIMENTS, Trace
 from ground.analysis.telemetry import Start, TelemetryRun
 from ground.analysis.truth import (
     LOST_PHI_RAD,
@@ -22,9 +21,10 @@ from ground.analysis.truth import (
     torque_lag_s,
     truth_report,
 )
-from ground.demo_command import add_truth
+from ground.commands.demo import add_truth
 from ground.errors import InputError
 from onboard.log import LogWriter
+from paper.indicators import EXPERIMENTS, Trace
 
 RATE_HZ = 500.0
 PERIOD_S = 1.0 / RATE_HZ
@@ -152,7 +152,7 @@ def test_a_lost_robot_is_reported_lost_although_telemetry_converged(tmp_path: Pa
 
 
 def test_the_truth_has_the_telemetry_schema(tmp_path: Path) -> None:
-    from ground.analysis.metrics import indicators
+    from paper.indicators import indicators
 
     truth = states(truth_rows(), "truth")
     out = truth_report(truth, telemetry_run(), None, clock="lockstep")["truth"]
@@ -165,7 +165,7 @@ def test_the_truth_has_the_telemetry_schema(tmp_path: Path) -> None:
 
 
 def test_the_lost_threshold_is_the_desks() -> None:
-    from sim_bridge.desk import LOST_PHI_RAD as DESK_LOST
+    from sim_bridge.desk.experiment import LOST_PHI_RAD as DESK_LOST
 
     assert LOST_PHI_RAD == DESK_LOST
 

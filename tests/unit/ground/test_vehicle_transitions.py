@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from ground.statustext import StatusText
-from ground.vehicle_transitions import DISARMED, parse_transition, why_auto_ended
+from ground.mavlink.statustext import StatusText
+from ground.mavlink.vehicle_transitions import DISARMED, parse_transition, why_auto_ended
 
 
 def texts(*lines: str) -> list[StatusText]:

@@ -19,7 +19,7 @@ from starlette.testclient import TestClient  # noqa: E402
 
 from ground.cli import main  # noqa: E402
 from ground.errors import InputError  # noqa: E402
-from ground.link import Link, LinkOptions  # noqa: E402
+from ground.mavlink.link import Link, LinkOptions  # noqa: E402
 from ground.runlog import RunCatalog  # noqa: E402
 from ground.web import command  # noqa: E402
 from ground.web.app import WebGroundStation  # noqa: E402

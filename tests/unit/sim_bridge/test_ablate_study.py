@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from sim_bridge.cli import main
-from sim_bridge.study_ablate import VARIANTS, ablation_table, run_ablation, select_variants
+from sim_bridge.studies.ablate import VARIANTS, ablation_table, run_ablation, select_variants
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from onboard.fileio import write_atomically
-from sim_bridge.bridge import BridgeConfig
+from sim_bridge.service.bridge import BridgeConfig
 
 
 def test_write_atomically_replaces_and_leaves_no_temp_file(tmp_path: Path) -> None:

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from ground.analysis.improvement import improvement, improvement_table
-from ground.analysis.paper import paper_results
+from paper.tables import paper_results
 from sim_bridge.cli import main
+from sim_bridge.studies.improvement import improvement, improvement_table
 
 INDICATOR_KEYS = {"experiment", "controller", "speed_mps", "source", "band", "stage1", "stage2",
                   "converged", "tau_max_nm", "tau_tv_nm_per_s", "sim_s", "wall_s", "gains"}

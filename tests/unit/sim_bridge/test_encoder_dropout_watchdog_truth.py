@@ -9,14 +9,14 @@ import pytest
 
 from onboard.protocols import odrive_can as oc
 from sim_bridge.emulators.drive import DriveConfig, DriveEmulator, Frame
-from sim_bridge.faults import (
+from sim_bridge.service.faults import (
     EncoderDropout,
     FaultConfig,
     FaultConfigError,
     faults_from_flags,
     load_faults,
 )
-from sim_bridge.simulation import TRUTH_COLUMNS, SimConfig, Simulation
+from sim_bridge.service.simulation import TRUTH_COLUMNS, SimConfig, Simulation
 
 DT_S = 0.002
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.faults import FaultConfigError, faults_from_flags, load_faults
+from sim_bridge.service.faults import FaultConfigError, faults_from_flags, load_faults
 
 EXAMPLE = """
 [can]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from sim_bridge.results import Outputs, Size, load_data, run_all, save_data
-from sim_bridge.results_text import COMMAND, results_markdown
+from results_generator.generate import Outputs, Size, load_data, run_all, save_data
+from results_generator.text import COMMAND, results_markdown
 
 
 def test_a_tiny_run_gives_a_document_with_its_figures_and_its_numbers(tmp_path: Path) -> None:
@@ -35,7 +35,7 @@ def test_a_tiny_run_gives_a_document_with_its_figures_and_its_numbers(tmp_path: 
 
 
 def test_the_tuning_section_names_costs_and_which_gains_are_the_default() -> None:
-    from sim_bridge.results_tuning import tuning_findings, tuning_table
+    from results_generator.tuning import tuning_findings, tuning_table
 
     runs = {"1": {"t_r_s": 8.3}, "2 perturbed #0": {"t_r_s": None, "lost": True}}
     tuned_runs = {"1": {"t_r_s": 7.1}, "2 perturbed #0": {"t_r_s": 7.9}}

@@ -8,11 +8,11 @@ import math
 import pytest
 
 from sim_bridge.cli import main
-from sim_bridge.desk import DeskSetup, desk_experiment, experiment_at_speed
-from sim_bridge.desk_grid import Gains
+from sim_bridge.desk.experiment import DeskSetup, desk_experiment, experiment_at_speed
+from sim_bridge.desk.grid import Gains
 from sim_bridge.plant import PlantParams
-from sim_bridge.robustness_sampling import Spread, draw_samples
-from sim_bridge.study_robustness import advantage, robustness_jobs, summary
+from sim_bridge.studies.robustness import advantage, robustness_jobs, summary
+from sim_bridge.studies.robustness_sampling import Spread, draw_samples
 
 
 def test_samples_depend_on_the_seed_only_and_stay_in_their_ranges() -> None:
@@ -86,7 +86,7 @@ def test_given_two_seeds_then_cells_and_the_same_result_twice(
 
 def test_the_noisy_rig_runs_the_scaled_course_the_ideal_rig_runs() -> None:
     from sim_bridge.plant.course import Course
-    from sim_bridge.simulation import SimConfig, Simulation
+    from sim_bridge.service.simulation import SimConfig, Simulation
 
     scaled = Course.paper(height_scale=1.4)
     sim = Simulation(SimConfig(course_height_scale=1.4))

@@ -14,17 +14,17 @@ import can
 import pytest
 
 from onboard.protocols import odrive_can as oc
-from sim_bridge.bridge import Bridge, BridgeConfig
 from sim_bridge.cli import build_parser
-from sim_bridge.serve import serve
-from sim_bridge.sim_can import (
+from sim_bridge.service.bridge import Bridge, BridgeConfig
+from sim_bridge.service.serve import serve
+from sim_bridge.service.sim_can import (
     DriveBus,
     SimCanBus,
     SimCanConfigError,
     bus_from_options,
     node_filters,
 )
-from sim_bridge.simulation import SimConfig
+from sim_bridge.service.simulation import SimConfig
 
 _CHANNELS = itertools.count()
 

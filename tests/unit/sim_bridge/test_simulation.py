@@ -7,8 +7,8 @@ import math
 from onboard.protocols import odrive_can as oc
 from onboard.protocols import xbus
 from sim_bridge.emulators.drive import Frame
-from sim_bridge.faults import DriveReset, FaultConfig
-from sim_bridge.simulation import SimConfig, Simulation
+from sim_bridge.service.faults import DriveReset, FaultConfig
+from sim_bridge.service.simulation import SimConfig, Simulation
 
 ARM = Frame(*oc.encode(oc.SetAxisState(oc.AxisState.CLOSED_LOOP_CONTROL), 0))
 

@@ -1,15 +1,15 @@
-"""The second-layer analysis of issue 15 (sim_bridge/study_fractional.py, results_band.py)."""
+"""The second-layer analysis of issue 15 (sim_bridge/studies/fractional.py, results_band.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from ground.analysis.metrics import Trace
-from sim_bridge.desk import DeskSetup
-from sim_bridge.desk_grid import GridJob, GridResult
-from sim_bridge.results_band import band_document, best_definitions
-from sim_bridge.study_fractional import K_PER_S, held_error_response, layer_response
+from paper.indicators import Trace
+from results_generator.band import band_document, best_definitions
+from sim_bridge.desk.experiment import DeskSetup
+from sim_bridge.desk.grid import GridJob, GridResult
+from sim_bridge.studies.fractional import K_PER_S, held_error_response, layer_response
 
 W_LOW = np.array([1e-4])
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from sim_bridge.desk_grid import stderr_progress
+from sim_bridge.desk.grid import stderr_progress
 
 
 def test_given_no_terminal_then_a_line_every_tenth_and_a_last_line(
