@@ -24,8 +24,16 @@ from ground.commands import fullstack_mc, keygen
 from ground.commands import logs as cli_logs
 from ground.commands import params as cli_params
 from ground.commands import run as run_command
-from ground.commands.common import PROG, add_json, add_link_options, emit, vehicle_link
+from ground.commands.common import (
+    PROG,
+    add_catalog_option,
+    add_json,
+    add_link_options,
+    emit,
+    vehicle_link,
+)
 from ground.errors import EXIT_USAGE, GcsError, InputError
+from ground.experiment.procedure import CONTROLLERS
 from ground.experiment.profile import Profile, ProfileError, load_profile
 from ground.mavlink import commands
 from ground.web.command import add_web, add_web_options
@@ -227,9 +235,9 @@ def _experiment_args(p: _Parser, *, default_exp: int | None) -> None:
     what.add_argument("--profile", type=_profile_arg, metavar="FILE", default=None,
                       help="a speed-profile TOML file instead: name = \"...\" and "
                            "[[segment]] tables of speed_m_s with duration_s or distance_m")
-    p.add_argument("--controller", choices=tuple(run_command.CONTROLLERS), default=None,
+    p.add_argument("--controller", choices=tuple(CONTROLLERS), default=None,
                    help="set CTL_TYPE first (default: keep the vehicle's controller)")
-    run_command.add_catalog_option(p)
+    add_catalog_option(p)
 
 
 def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:

@@ -52,7 +52,7 @@ def parse_paper_tables(text: str) -> PaperResults:
 
 @lru_cache(maxsize=1)
 def _cached() -> PaperResults:
-    text = resources.files("ground.analysis").joinpath(_DATA).read_text(encoding="utf-8")
+    text = resources.files("paper").joinpath(_DATA).read_text(encoding="utf-8")
     return parse_paper_tables(text)
 
 

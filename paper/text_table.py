@@ -1,9 +1,22 @@
-"""Plain-text tables: columns padded to their widest cell, the first ``left`` columns
-left-aligned and the others right-aligned (numbers), two spaces between columns."""
+"""Plain-text tables, the one renderer of the project: columns padded to their widest cell, two
+spaces between columns; :func:`render_table` (the studies, results and Table 5: the first
+``left`` columns left-aligned, the others right-aligned, a dashed rule under the head) and
+:func:`table` (the ground station's output: numeric columns right-aligned, no rule)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+
+
+def _widths(rows: Sequence[Sequence[str]]) -> list[int]:
+    return [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+
+
+def aligned_line(cells: Sequence[str], widths: Sequence[int], right: Sequence[bool], *,
+                 gap: str = "  ") -> str:
+    """One table line: each cell padded to its width, right-aligned where ``right`` says."""
+    return gap.join(c.rjust(w) if r else c.ljust(w)
+                    for c, w, r in zip(cells, widths, right, strict=True)).rstrip()
 
 
 def render_table(head: Sequence[str], body: Sequence[Sequence[str]], *, left: int = 1,
@@ -13,15 +26,45 @@ def render_table(head: Sequence[str], body: Sequence[Sequence[str]], *, left: in
     rows = [list(head), *(list(r) for r in body)]
     if any(len(r) != len(head) for r in rows):
         raise ValueError("every table row needs as many cells as the head")
-    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
-
-    def line(cells: Sequence[str]) -> str:
-        return "  ".join(c.ljust(w) if i < left else c.rjust(w)
-                         for i, (c, w) in enumerate(zip(cells, widths, strict=True))).rstrip()
-
-    out = [line(rows[0]), "  ".join("-" * w for w in widths)]
-    out += [line(r) for r in rows[1:]]
+    widths = _widths(rows)
+    right = [i >= left for i in range(len(head))]
+    out = [aligned_line(rows[0], widths, right), "  ".join("-" * w for w in widths)]
+    out += [aligned_line(r, widths, right) for r in rows[1:]]
     return "\n".join([*out, *notes])
+
+
+def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """Left-aligned columns (numbers right-aligned) under a header row."""
+    cells = [[str(h) for h in headers]] + [[_cell(v) for v in row] for row in rows]
+    widths = _widths(cells)
+    numeric = [all(_is_number(row[i]) for row in rows) and bool(rows)
+               for i in range(len(headers))]
+    lines = [aligned_line(cells[0], widths, [False] * len(headers))]
+    return "\n".join(lines + [aligned_line(r, widths, numeric) for r in cells[1:]])
+
+
+def pairs(rows: Sequence[tuple[str, str]]) -> str:
+    """``key  value`` lines with the keys in one column."""
+    width = max((len(k) for k, _v in rows), default=0)
+    return "\n".join(f"{k.ljust(width)}  {v}".rstrip() for k, v in rows)
+
+
+def _is_number(value: object) -> bool:
+    if isinstance(value, str):
+        try:
+            float(value)
+        except ValueError:
+            return False
+        return True
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return "-" if value is None else str(value)
 
 
 def num(value: float | None, digits: int = 3, missing: str = "—") -> str:

@@ -63,7 +63,8 @@ def _parse_setting(controller: str, text: str) -> tuple[str, object]:
 def _experiment(args: argparse.Namespace) -> int:
     from onboard.control.gains_file import load_gains_file
     from onboard.control.registry import make_controller
-    from paper.indicators import Band, format_table
+    from paper.indicator_table import format_table
+    from paper.indicators import Band
     from paper.plots import plot_traces
     from paper.tables import paper_results
     from sim_bridge.desk.experiment import DeskSetup, run_experiment

@@ -39,7 +39,6 @@ from ground.analysis.telemetry import (
     resample,
 )
 from ground.analysis.telemetry_log import TelemetryError, TelemetryLog, read_telemetry
-from ground.tables import table
 from paper.indicators import (
     DEFAULT_BAND,
     Band,
@@ -49,6 +48,7 @@ from paper.indicators import (
     torque_indicators,
     tracking_errors,
 )
+from paper.text_table import table
 
 REACH_TOL_M = 1e-3
 """A reference this close to a distance segment's end has reached it (float32 telemetry)."""

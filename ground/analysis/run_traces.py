@@ -57,7 +57,7 @@ def _load(run: Run, profile: Any) -> Any:
 
 def run_features(run: Run) -> Mapping[str, float]:
     """The features of the course the run drove on (``run --course``; paper when not said)."""
-    from ground.analysis.telemetry import COURSE_FEATURES
+    from paper.course import COURSE_FEATURES
 
     course = (run.parameters or {}).get("course", "paper")
     return COURSE_FEATURES.get(str(course), COURSE_FEATURES["paper"])

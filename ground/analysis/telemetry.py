@@ -34,24 +34,22 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from types import MappingProxyType
 from typing import Any, Protocol
 
 import numpy as np
 
 from ground.analysis.telemetry_log import Series, TelemetryError, TelemetryLog, read_telemetry
-from paper.indicators import DEFAULT_BAND, EXPERIMENTS, Band, Experiment, Trace, indicators
+from ground.mavlink.commands import AUTO_MODE
+from paper.course import PAPER_FEATURES
+from paper.experiments import EXPERIMENTS, Experiment
+from paper.indicators import DEFAULT_BAND, Band, Trace, indicators
 from paper.plots import plot_traces
 from paper.table5 import compare, compare_table
 
-__all__ = ["COURSE_FEATURES", "PAPER_FEATURES", "Start", "TelemetryError", "TelemetryRun",
+__all__ = ["Start", "TelemetryError", "TelemetryRun",
            "build_run", "compare", "compare_table", "export_csv", "load_run", "plot_runs",
            "telemetry_indicators"]
 
-AUTO_MODE = 10  # Rover's AUTO custom_mode
-PAPER_FEATURES: Mapping[str, float] = MappingProxyType({"D1": 45.0, "D2": 47.0, "D3": 52.0})
-COURSE_FEATURES: Mapping[str, Mapping[str, float]] = MappingProxyType(
-    {"paper": PAPER_FEATURES, "flat": MappingProxyType({})})
 START_SPEED_FRACTION = 0.5
 HEARTBEAT_SLACK_S = 1.0
 """How long after the first AUTO heartbeat's date the speed jump may still show up."""

@@ -34,8 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from ground.analysis.telemetry import PAPER_FEATURES, TelemetryRun, feature_times_s
+from ground.analysis.telemetry import TelemetryRun, feature_times_s
 from ground.runlog.splog import SplogError, read_splog
+from paper.course import PAPER_FEATURES
 from paper.indicators import DEFAULT_BAND, Band, Trace, indicators
 
 LOST_PHI_RAD = math.radians(150.0)

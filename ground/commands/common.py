@@ -1,4 +1,4 @@
-"""What every ``spherepilot-gcs`` subcommand shares: link options, connecting, output.
+"""What every ``spherepilot-gcs`` subcommand shares: link and catalog options, connecting, output.
 
 Output rule (docs/interfaces.md): with ``--json`` exactly one JSON document on stdout; progress
 (``--verbose``) and errors on stderr; errors are one line.
@@ -10,14 +10,19 @@ import argparse
 import contextlib
 import json
 import math
+import os
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
+from ground.errors import InputError
 from ground.mavlink.link import DEFAULT_MASTER, DEFAULT_TIMEOUT_S, Link, LinkOptions
 from ground.mavlink.mavtypes import read_signing_key
+from ground.runlog import RunCatalog, RunLogError, default_catalog_path
 
 PROG = "spherepilot-gcs"
+CATALOG_ENV = "SPHEREPILOT_CATALOG"
 MAX_TIMEOUT_S = 3600.0
 
 
@@ -134,3 +139,27 @@ def finite(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [finite(v) for v in value]
     return value
+
+
+def catalog_path(args: argparse.Namespace) -> Path:
+    """``--catalog``, else ``$SPHEREPILOT_CATALOG``, else the runlog default."""
+    given = getattr(args, "catalog", None) or os.environ.get(CATALOG_ENV)
+    return Path(given).expanduser() if given else default_catalog_path()
+
+
+def open_catalog(args: argparse.Namespace) -> RunCatalog:
+    try:
+        return RunCatalog(catalog_path(args))
+    except RunLogError as exc:
+        raise InputError(str(exc)) from exc
+
+
+def add_catalog_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--catalog", metavar="FILE", default=None,
+                        help=f"run catalog (default ${CATALOG_ENV}, else "
+                             "$XDG_DATA_HOME/spherepilot/runs.sqlite)")
+
+
+def say(text: str) -> None:
+    """Progress on stderr (always: a run takes a while)."""
+    print(f"{PROG}: {text}", file=sys.stderr, flush=True)

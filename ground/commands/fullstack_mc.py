@@ -26,9 +26,9 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from ground.commands.common import emit, finite
-from ground.commands.run import CONTROLLERS, say
+from ground.commands.common import emit, finite, say
 from ground.errors import InputError
+from ground.experiment.procedure import CONTROLLERS
 
 RUN_TIMEOUT_S = 400.0
 _ERR_KEYS = ("x_rms_m", "x_max_m", "xd_rms_m_s", "xd_max_m_s", "phi_rms_rad", "phi_max_rad")

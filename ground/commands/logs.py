@@ -8,8 +8,7 @@ from typing import Any
 
 from ground.analysis.run_traces import plot_traced_run, run_tlog
 from ground.analysis.run_views import export_run_csv, find_run, run_report, run_rows
-from ground.commands.common import emit, finite
-from ground.commands.run import open_catalog
+from ground.commands.common import emit, finite, open_catalog
 from ground.errors import GcsError, InputError
 from ground.runlog import Run
 
@@ -101,7 +100,7 @@ def compare_runs(args: argparse.Namespace) -> int:
 def add_logs_actions(actions: Any, subcommand: Any) -> None:
     """Register the ``logs`` actions; ``subcommand(actions, name, help, description)`` makes
     one parser with the common options."""
-    from ground.commands.run import add_catalog_option
+    from ground.commands.common import add_catalog_option
 
     def make(name: str, help_text: str) -> argparse.ArgumentParser:
         p: argparse.ArgumentParser = subcommand(actions, name, help_text,

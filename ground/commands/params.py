@@ -15,7 +15,7 @@ from ground.commands.common import PROG, emit, progress, vehicle_link
 from ground.errors import EXIT_FAILED, GcsError, InputError
 from ground.mavlink import paramfile
 from ground.mavlink.params_client import ParamClient, ParamValue, check_name, same_value, shortest
-from ground.tables import table
+from paper.text_table import table
 
 EXIT_OK = 0
 

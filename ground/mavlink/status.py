@@ -20,7 +20,7 @@ from ground.mavlink.commands import mode_label
 from ground.mavlink.link import Link
 from ground.mavlink.mavtypes import Message, enum_name
 from ground.mavlink.statustext import StatusText
-from ground.tables import pairs, table
+from paper.text_table import pairs, table
 
 WANTED = ("HEARTBEAT", "SYS_STATUS", "ATTITUDE", "GPS_RAW_INT", "LOCAL_POSITION_NED")
 REQUEST_AFTER_S = 0.6

@@ -9,8 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ground.commands.run import CONTROLLERS, execute_run
 from ground.errors import GcsError, InputError, NoReplyError, RefusedError
+from ground.experiment.procedure import CONTROLLERS, execute_run
 from ground.experiment.profile import Profile, ProfileError, parse_profile
 from ground.mavlink import commands
 from ground.mavlink.link import Link

@@ -18,13 +18,13 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from ground.commands.common import finite
-from ground.commands.run import CONTROLLERS
 from ground.errors import GcsError, InputError
+from ground.experiment.procedure import CONTROLLERS
 from ground.mavlink.commands import SPHEREPILOT_MODES
 from ground.web import actions, runs_api
 from ground.web.security import AccessGuard, AccessPolicy
 from ground.web.session import BusyError, VehicleSession
-from paper.indicators import EXPERIMENTS
+from paper.experiments import EXPERIMENTS
 
 PUSH_PERIOD_S = 0.05  # the live stream's cadence: 20 Hz
 STATUS_PERIOD_S = 0.5

@@ -35,7 +35,7 @@ def add_web_options(p: argparse.ArgumentParser, *, port: int = DEFAULT_PORT) -> 
 
 def add_web(sub: Any, subcommand: Any) -> None:
     """Register ``web``; ``subcommand(sub, name, help, description)`` adds the link options."""
-    from ground.commands.run import add_catalog_option
+    from ground.commands.common import add_catalog_option
 
     p = subcommand(sub, "web", "the ground station in the browser (live, fly, runs)",
                    "Serve the browser ground station: Live (state and plots at 20 Hz), Fly "
@@ -56,7 +56,7 @@ def require_web_extra() -> None:
 
 
 def _features(course: str) -> Mapping[str, float]:
-    from ground.analysis.telemetry import COURSE_FEATURES
+    from paper.course import COURSE_FEATURES
 
     return COURSE_FEATURES[course]
 
@@ -122,7 +122,7 @@ def serve_web(options: LinkOptions, catalog_path: Path, host: str, port: int, *,
 
 def web_handler(args: argparse.Namespace) -> int:
     """``spherepilot-gcs web``."""
-    from ground.commands.run import catalog_path
+    from ground.commands.common import catalog_path
 
     require_web_extra()
     return serve_web(link_options(args), catalog_path(args), args.host, args.port,
@@ -132,8 +132,8 @@ def web_handler(args: argparse.Namespace) -> int:
 def web_demo(args: argparse.Namespace) -> int:
     """``spherepilot-gcs demo --web``: the simulator (paper course, lockstep at real time
     unless ``--realtime``) and the onboard service as processes, the browser view on them."""
-    from ground.commands.demo import DEMO_START_TIMEOUT_S, demo_stack
-    from ground.commands.run import catalog_path
+    from ground.commands.common import catalog_path
+    from ground.demo.processes import DEMO_START_TIMEOUT_S, demo_stack
 
     require_web_extra()
     workdir = Path(tempfile.mkdtemp(prefix="spherepilot-web-demo-"))

@@ -67,7 +67,8 @@ def trace_doc(path: Path, run_id: str) -> dict[str, Any]:
     """The run as telemetry saw it (t from the start, x from the start position) and the
     times it reached the paper's course features."""
     from ground.analysis.run_traces import traced_run
-    from ground.analysis.telemetry import PAPER_FEATURES, TelemetryError, feature_times_s
+    from ground.analysis.telemetry import TelemetryError, feature_times_s
+    from paper.course import PAPER_FEATURES
 
     with _catalog(path) as catalog:
         run = find_run(catalog, run_id)

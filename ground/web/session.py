@@ -13,8 +13,8 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
-from ground.commands.run import raise_stream_rates
 from ground.errors import GcsError, NoVehicleError
+from ground.experiment.procedure import raise_stream_rates
 from ground.mavlink.link import Link, LinkOptions
 from ground.mavlink.status import TelemetryCache, collect, current_status
 from ground.web.live import LiveRecorder

@@ -19,14 +19,9 @@ import numpy as np
 from onboard.control.base import Controller
 from onboard.model import NominalModel
 from onboard.msgs import Reference
-from paper.indicators import (
-    EXPERIMENTS,
-    Band,
-    Experiment,
-    Trace,
-    indicators,
-    reach_time_s,
-)
+from paper.course import PAPER_FEATURES
+from paper.experiments import EXPERIMENTS, Experiment
+from paper.indicators import Band, Trace, indicators, reach_time_s
 from sim_bridge.desk.estimation_error import EstimationErrorLog
 from sim_bridge.desk.rigs import IdealRig, Rig, SensedRig
 from sim_bridge.plant import Course, PlantParams
@@ -65,7 +60,7 @@ class DeskSetup:
     20 s (see :func:`experiment_at_speed`)."""
 
 
-PAPER_D1_X_M = 45.0
+PAPER_D1_X_M = PAPER_FEATURES["D1"]
 """Where the paper's first disturbance (D1) starts: stage 1 of a speed sweep ends there."""
 LONGEST_STAGE1_S = 12.0
 """The paper's longest stage 1 (experiment 2)."""

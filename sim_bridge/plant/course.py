@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from paper.course import D2_END_X_M, PAPER_FEATURES
+
 Material = Literal["hard", "foam"]
 
 FAR_M = 1.0e6
@@ -88,9 +90,9 @@ class Course:
         h = ramp_height_m * height_scale
         run = h / math.tan(math.radians(ramp_angle_deg))
         hs = sponge_thickness_m * height_scale
-        d1 = 45.0
+        d1 = PAPER_FEATURES["D1"]
         d1_end = d1 + 2.0 * run + d1_top_length_m
-        d3 = 52.0
+        d3 = PAPER_FEATURES["D3"]
         floor = Surface(
             "hard",
             (
@@ -105,10 +107,11 @@ class Course:
                 (FAR_M, 0.0),
             ),
         )
-        sponge = Surface("foam", ((47.0, 0.0), (47.0, hs), (49.0, hs), (49.0, 0.0)))
+        d2, d2_end = PAPER_FEATURES["D2"], D2_END_X_M
+        sponge = Surface("foam", ((d2, 0.0), (d2, hs), (d2_end, hs), (d2_end, 0.0)))
         features = (
             Feature("D1", d1, d1_end),
-            Feature("D2", 47.0, 49.0),
+            Feature("D2", d2, d2_end),
             Feature("D3", d3, d3 + run),
         )
         name = "paper" if height_scale == 1.0 else f"paper(x{height_scale:g})"

@@ -87,7 +87,7 @@ def experiment_title(experiment: int) -> str:
 
 def compare_text(run: CompareRun, document: Mapping[str, Any] | None = None) -> str:
     """Tables 2-4 (one per experiment) and Table 5, as text."""
-    from paper.indicators import format_table
+    from paper.indicator_table import format_table
     from paper.tables import paper_results
     from sim_bridge.studies.improvement import improvement_table
 

@@ -39,7 +39,7 @@ from onboard.control.base import Controller, Diagnostics
 from onboard.control.registry import make_controller
 from onboard.errors import ConfigError
 from onboard.msgs import PlanarState, Reference
-from paper.indicators import EXPERIMENTS
+from paper.experiments import EXPERIMENTS
 from sim_bridge.desk.experiment import DeskSetup, run_experiment
 from sim_bridge.studies.robustness_sampling import Sample, draw_samples
 from sim_bridge.tuning.space import Space

@@ -55,7 +55,7 @@ def robot_stack(serve: Callable[..., Any], tools: Any, tmp_path: Path, speedup: 
     endpoints = tmp_path / "endpoints.json"
     serve("--lockstep", "--speedup", speedup, "--course", "flat", "--endpoints", str(endpoints),
           timeout_s=serve_timeout_s)
-    from ground.commands.demo import free_udp_port
+    from ground.demo.processes import free_udp_port
 
     port = free_udp_port()
     err = tmp_path / "onboard.stderr"

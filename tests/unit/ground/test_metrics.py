@@ -10,12 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from paper.experiments import EXPERIMENTS
+from paper.indicator_table import format_table
 from paper.indicators import (
-    EXPERIMENTS,
     Band,
     Trace,
     convergence_time_s,
-    format_table,
     indicators,
     savgol_smooth,
     stage_indicators,

@@ -31,7 +31,7 @@ def test_spot_values_match_the_csv():
 
 
 def test_every_csv_value_is_used():
-    text = resources.files("ground.analysis").joinpath("data/paper-tables.csv").read_text()
+    text = resources.files("paper").joinpath("data/paper-tables.csv").read_text()
     rows = [r for r in text.splitlines() if r and not r.startswith("#")][1:]  # no header
     filled = sum(1 for r in rows if not r.endswith(","))
     results = paper_results()

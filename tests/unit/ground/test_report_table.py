@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from paper.indicators import format_table
+from paper.indicator_table import format_table
 from paper.tables import paper_results
 
 

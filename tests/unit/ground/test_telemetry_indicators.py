@@ -13,7 +13,6 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from ground.analysis.telemetry import (
-    PAPER_FEATURES,
     TelemetryError,
     compare,
     compare_table,
@@ -23,7 +22,9 @@ from ground.analysis.telemetry import (
     telemetry_indicators,
 )
 from ground.runlog import TlogWriter
-from paper.indicators import EXPERIMENTS, Trace, indicators
+from paper.course import PAPER_FEATURES
+from paper.experiments import EXPERIMENTS
+from paper.indicators import Trace, indicators
 from paper.tables import paper_results
 
 TICK_S = 0.002  # the vehicle's 500 Hz loop: telemetry is stamped on its ticks

@@ -24,7 +24,8 @@ from ground.analysis.truth import (
 from ground.commands.demo import add_truth
 from ground.errors import InputError
 from onboard.log import LogWriter
-from paper.indicators import EXPERIMENTS, Trace
+from paper.experiments import EXPERIMENTS
+from paper.indicators import Trace
 
 RATE_HZ = 500.0
 PERIOD_S = 1.0 / RATE_HZ
