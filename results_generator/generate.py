@@ -36,7 +36,7 @@ class Size:
     experiments: tuple[int, ...] = (1, 2, 3)
     variants: tuple[str, ...] | None = None  # None: all
     fractional_operators: tuple[str, ...] | None = None
-    """Operators of section 5's closed-loop check (None: all of study_fractional's)."""
+    """Operators of section 5's closed-loop check (None: all of the fractional study's)."""
 
     def family_seeds(self) -> tuple[tuple[str, int], ...]:
         """(family, samples) of the robustness families that run."""

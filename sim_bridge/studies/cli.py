@@ -17,10 +17,10 @@ DEFAULT_SPEEDS_M_S = (3.0, 3.5, 4.0, 5.0, 6.0, 8.0)
 
 
 def _lazy(module: str) -> Callable[[argparse.Namespace], int]:
-    """A handler that imports ``sim_bridge.<module>`` and calls its ``main(args)``."""
+    """A handler that imports ``sim_bridge.studies.<module>`` and calls its ``main(args)``."""
 
     def handler(args: argparse.Namespace) -> int:
-        return int(importlib.import_module(f"sim_bridge.{module}").main(args))
+        return int(importlib.import_module(f"sim_bridge.studies.{module}").main(args))
 
     return handler
 
@@ -30,7 +30,7 @@ def add_study_parsers(sub: Any) -> None:
     compare = sub.add_parser(
         "compare", help="the paper's Tables 2-5 and Fig. 6-9 from the desk (all controllers)")
     add_common(compare)
-    compare.set_defaults(handler=_lazy("study_compare"))
+    compare.set_defaults(handler=_lazy("compare"))
 
     ablate = sub.add_parser(
         "ablate", help="F-AIHSMC with one ingredient changed at a time (vs the default preset)")
@@ -39,7 +39,7 @@ def add_study_parsers(sub: Any) -> None:
                         help="a fai-hsmc gains file as the base instead of the default preset")
     ablate.add_argument("--variants", nargs="+", metavar="NAME",
                         help="only these variants (default: all; the base always runs)")
-    ablate.set_defaults(handler=_lazy("study_ablate"))
+    ablate.set_defaults(handler=_lazy("ablate"))
 
     robust = sub.add_parser(
         "robustness", help="Monte Carlo over plant, course and sensor noise, per speed")
@@ -56,4 +56,4 @@ def add_study_parsers(sub: Any) -> None:
                              "plant noise)")
     robust.add_argument("--seed", type=int, default=0,
                         help="base seed of the numpy Generator (default 0)")
-    robust.set_defaults(handler=_lazy("study_robustness"))
+    robust.set_defaults(handler=_lazy("robustness"))
