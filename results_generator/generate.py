@@ -141,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from results_generator.text import results_markdown
     from sim_bridge.desk.grid import default_workers
 
-    parser = argparse.ArgumentParser(prog="python -m results_generator.generate",
+    parser = argparse.ArgumentParser(prog="python -m results_generator",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/results.md", help="markdown file to write")
     parser.add_argument("--figures", default="docs/figures", help="directory for the PNGs")
