@@ -10,7 +10,7 @@ Three families: the first two so that a failure can be attributed, the third as 
   the onboard model and estimator still nominal.
 
 Each (family, controller, speed) runs the same samples
-(:mod:`sim_bridge.studies.robustness_sampling`). Speeds other than 3, 3.5 and 4 m/s use
+(:mod:`sim_bridge.studies.robustness_samples`). Speeds other than 3, 3.5 and 4 m/s use
 :func:`sim_bridge.desk.experiment.experiment_at_speed`. Reported:
 failure rate (stage 1 not converged, lost runs included), loss rate (pendulum past 150 deg)
 and when the losses happened (``lost_at_s``), and mean, std, 10th and 90th percentile of t_r
@@ -38,7 +38,7 @@ from sim_bridge.studies.common import (
     controller_gains,
     dump_json,
 )
-from sim_bridge.studies.robustness_sampling import Sample, Spread, draw_samples
+from sim_bridge.studies.robustness_samples import Sample, Spread, draw_samples
 
 DEFAULT_FAMILIES = ("plant", "noise")
 METRICS = (("t_r_s", "t_r (s)"), ("ex_rmse1_m", "e_x RMSE 1 (m)"),

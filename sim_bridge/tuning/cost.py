@@ -4,7 +4,7 @@ A candidate (controller, preset, settings) runs experiments 1-3 of the paper (``
 3 / 3.5 / 4 m/s from rest, 20 s, on the paper course with D1-D3) on the desk with ideal sensing
 at 500 Hz, and then experiments 2 and 3 once more each on a PERTURBED robot: samples 0 and 1 of
 the robustness study's plant family (masses and inertias +-10 %, rolling resistance x0.5-x2,
-course heights +-50 %; ``sim_bridge.studies.robustness_sampling``) drawn with base seed
+course heights +-50 %; ``sim_bridge.studies.robustness_samples``) drawn with base seed
 ``PERTURBED_SEED`` = 1, so the study's own samples (seed 0) stay out of sample. Without them the
 optimiser found gains that win on the nominal robot and roll the pendulum over at start-up on
 half of the +-10 % robots. Each of the five runs adds the sum of five normalised indicators::
@@ -41,7 +41,7 @@ from onboard.errors import ConfigError
 from onboard.msgs import PlanarState, Reference
 from paper.experiments import EXPERIMENTS
 from sim_bridge.desk.experiment import DeskSetup, run_experiment
-from sim_bridge.studies.robustness_sampling import Sample, draw_samples
+from sim_bridge.studies.robustness_samples import Sample, draw_samples
 from sim_bridge.tuning.space import Space
 
 T_R_NORM_S = 5.0

@@ -12,7 +12,7 @@ from sim_bridge.desk.experiment import DeskSetup, desk_experiment, experiment_at
 from sim_bridge.desk.grid import Gains
 from sim_bridge.plant import PlantParams
 from sim_bridge.studies.robustness import advantage, robustness_jobs, summary
-from sim_bridge.studies.robustness_sampling import Spread, draw_samples
+from sim_bridge.studies.robustness_samples import Spread, draw_samples
 
 
 def test_samples_depend_on_the_seed_only_and_stay_in_their_ranges() -> None:

@@ -1,4 +1,5 @@
-"""The second-layer analysis of issue 15 (sim_bridge/studies/fractional.py, results_generator/band.py)."""
+"""The second-layer analysis of issue 15 (sim_bridge/studies/fractional.py,
+results_generator/band.py)."""
 
 from __future__ import annotations
 
