@@ -17,7 +17,6 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-from paper.experiments import CONTROLLERS as PAPER_CONTROLLERS
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ground.commands.common import say
@@ -33,6 +32,7 @@ from ground.mavlink.params_client import ParamClient
 from ground.mavlink.statustext import SEVERITY_WARNING
 from ground.mavlink.vehicle_transitions import why_auto_ended
 from ground.runlog import RunCatalog, TlogWriter
+from paper.experiments import CONTROLLERS as PAPER_CONTROLLERS
 
 CONTROLLERS = {name: ctl_type for ctl_type, name in enumerate(PAPER_CONTROLLERS)}  # CTL_TYPE
 CONTROLLER_NAMES = {v: k for k, v in CONTROLLERS.items()}
