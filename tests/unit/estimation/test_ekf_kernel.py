@@ -18,8 +18,8 @@ from onboard.control.registry import make_controller
 from onboard.estimation import EstimatorParams, Fusion, PlanarEstimator
 from onboard.estimation.filter_core import CompiledCore, FilterpyCore
 from onboard.msgs import Reference
-from sim_bridge import desk_rigs
-from sim_bridge.desk import DeskSetup, make_rig
+from sim_bridge.desk import rigs as desk_rigs
+from sim_bridge.desk.experiment import DeskSetup, make_rig
 from sim_bridge.plant import Course
 
 from . import conftest

@@ -12,8 +12,8 @@ import pytest
 from onboard.control.gains_file import load_gains_file
 from onboard.control.registry import make_controller
 from onboard.estimation import EstimatorParams, Fusion
-from sim_bridge import desk_rigs
-from sim_bridge.desk import DeskSetup, run_experiment
+from sim_bridge.desk import rigs as desk_rigs
+from sim_bridge.desk.experiment import DeskSetup, run_experiment
 
 from .conftest import settled_estimator
 

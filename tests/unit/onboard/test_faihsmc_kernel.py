@@ -18,7 +18,7 @@ from onboard.control.faihsmc import PRESETS, FaiHsmc, config_with
 from onboard.control.faihsmc_kernel import supported
 from onboard.model_kernel import use_writable_cache_dir
 from onboard.msgs import PlanarState, Reference
-from sim_bridge.desk import DeskSetup, run_experiment
+from sim_bridge.desk.experiment import DeskSetup, run_experiment
 
 
 class TwinController:
