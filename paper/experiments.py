@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 CONTROLLERS: tuple[str, ...] = ("fai-hsmc", "ahsmc", "hsmc", "pid")
 """The paper's F-AIHSMC and its baselines AHSMC and HSMC, plus our PID, in ``CTL_TYPE`` order
-(docs/interfaces.md; onboard's registry is the onboard source of the same list)."""
+(docs/interfaces.md): the project's one list, which onboard's registry builds and the ground
+station numbers ``CTL_TYPE`` by; never reorder."""
 
 
 @dataclass(frozen=True, slots=True)

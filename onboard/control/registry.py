@@ -18,9 +18,11 @@ from onboard.control.setting_check import checked_settings
 from onboard.control.setting_check import setting_names as checked_setting_names
 from onboard.control.setting_table import ControllerConfigError
 from onboard.model import BYQ_GS, NominalModel, RobotParams
+from paper.experiments import CONTROLLERS
 
-CONTROLLER_NAMES: tuple[str, ...] = ("fai-hsmc", "ahsmc", "hsmc", "pid")
-"""Every controller, in ``CTL_TYPE`` order (:mod:`onboard.control.params`): never reorder."""
+CONTROLLER_NAMES: tuple[str, ...] = CONTROLLERS
+"""Every controller, in ``CTL_TYPE`` order (:mod:`onboard.control.params`): the project's one
+list, :data:`paper.experiments.CONTROLLERS`, which the ground station numbers by too."""
 _BASELINES: dict[str, tuple[Any, Mapping[str, Any]]] = {
     "hsmc": (hsmc.Hsmc, hsmc.PRESETS),
     "ahsmc": (ahsmc.Ahsmc, ahsmc.PRESETS),
