@@ -37,6 +37,7 @@ from ground.analysis.telemetry import (
     mission_end,
     reference_x,
     resample,
+    samples_in_run,
 )
 from ground.analysis.telemetry_log import TelemetryError, TelemetryLog, read_telemetry
 from paper.indicators import (
@@ -154,10 +155,7 @@ def build_profile_run(log: TelemetryLog, segments: Sequence[SegmentSpec]) -> Pro
     start = find_start(log, speeds[0])
     left = mission_end(log, start, min(speeds))
     t_pos, x_pos = log.x_m.in_epoch(start.epoch)
-    stop = left if left is not None else math.inf
-    keep = (t_pos >= start.boot_s) & (t_pos <= stop + 1e-6)
-    if np.count_nonzero(keep) < 2:
-        raise TelemetryError("fewer than two LOCAL_POSITION_NED samples after the start")
+    keep = samples_in_run(log, start, left if left is not None else math.inf)
     t_b = t_pos[keep]
     t = t_b - start.boot_s
     pitch = resample(log.pitch_rad, start.epoch, -math.inf, t_b)

@@ -210,6 +210,20 @@ def mission_end(log: TelemetryLog, start: Start, speed: float) -> float | None:
     return min(ends, default=None)
 
 
+def samples_in_run(log: TelemetryLog, start: Start, stop_s: float) -> np.ndarray:
+    """Which LOCAL_POSITION_NED samples of the start's epoch lie from the start to ``stop_s``,
+    or an error saying why fewer than two do."""
+    t_pos, _ = log.x_m.in_epoch(start.epoch)
+    keep = (t_pos >= start.boot_s) & (t_pos <= stop_s + 1e-6)
+    if np.count_nonzero(keep) >= 2:
+        return keep
+    last = f"{float(t_pos[-1]):.2f} s" if t_pos.size else "none"
+    raise TelemetryError(
+        f"fewer than two LOCAL_POSITION_NED samples between the start at {start.boot_s:.2f} s "
+        f"(vehicle time, {start.method}) and the end at {stop_s:.2f} s (last sample: {last}): "
+        "the run ended, or telemetry stopped, as it began")
+
+
 def build_run(log: TelemetryLog, experiment: Experiment | int = 1) -> TelemetryRun:
     """The experiment's trace from ``log`` (see the module docstring for t = 0)."""
     exp = EXPERIMENTS[experiment] if isinstance(experiment, int) else experiment
@@ -219,9 +233,7 @@ def build_run(log: TelemetryLog, experiment: Experiment | int = 1) -> TelemetryR
     left_early = left is not None and left < end - END_TOLERANCE_S
     stop = left if left_early and left is not None else end
     t_pos, x_pos = log.x_m.in_epoch(start.epoch)
-    keep = (t_pos >= start.boot_s) & (t_pos <= stop + 1e-6)
-    if np.count_nonzero(keep) < 2:
-        raise TelemetryError("fewer than two LOCAL_POSITION_NED samples after the start")
+    keep = samples_in_run(log, start, stop)
     t_b = t_pos[keep]
     pitch = resample(log.pitch_rad, start.epoch, -math.inf, t_b)
     if pitch is None:

@@ -63,14 +63,16 @@ def truth(s: np.ndarray) -> Trace:
 
 def simulate_tlog(path: Path, *, named: bool = True, disarm_s: float | None = None,
                   reboot: bool = False, duration_s: float = 20.0,
-                  reset: tuple[float, float] | None = None) -> Path:
+                  reset: tuple[float, float] | None = None,
+                  positions_until_s: float = math.inf) -> Path:
     """A vehicle's telemetry (sysid 1) plus our own traffic: HEARTBEAT 1 Hz, LOCAL_POSITION_NED
     and ATTITUDE 50 Hz, NAMED_VALUE_FLOAT 10 Hz, HOLD until T0_S, AUTO for ``duration_s``.
 
     ``disarm_s``: a failsafe disarms the robot that long after the start; as the real vehicle
     does, the mode stays AUTO, the reference freezes, v_ref keeps its value, the torque is 0.
     ``reset`` (at_s, dx_m): an RTK position reset moves the estimate and the reference by
-    dx_m at at_s after the start."""
+    dx_m at at_s after the start. ``positions_until_s``: LOCAL_POSITION_NED stops that long
+    after the start (a telemetry link that fails as the run begins)."""
     veh = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     us = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     other = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
@@ -110,7 +112,8 @@ def simulate_tlog(path: Path, *, named: bool = True, disarm_s: float | None = No
             if k % 10 == 0:
                 phi = float(phi_rad(np.array(s))) if moving else 0.0
                 vx = SPEED if moving else 0.0
-                put(veh, veh.local_position_ned_encode(ms, x, 0.0, 0.0, vx, 0.0, 0.0), wall)
+                if s <= positions_until_s:
+                    put(veh, veh.local_position_ned_encode(ms, x, 0.0, 0.0, vx, 0.0, 0.0), wall)
                 put(veh, veh.attitude_encode(ms, 0.0, phi, 0.0, 0.0, 0.0, 0.0), wall)
             if named and k % 50 == 0:
                 values = {"tau_nm": float(torque_nm(np.array(s))) if moving and armed else 0.0,
@@ -185,6 +188,15 @@ def test_a_run_disarmed_early_ends_where_its_reference_froze_and_is_not_converge
     assert run.trace.t_s[-1] <= 8.03 + 0.01
     report = telemetry_indicators(run)
     assert report["converged"] is False and report["telemetry"]["complete"] is False
+
+
+def test_a_run_without_position_telemetry_says_where_it_began_and_ended(tmp_path):
+    # given a run whose position telemetry stops as it starts
+    path = simulate_tlog(tmp_path / "instant.tlog", positions_until_s=0.0)
+    # then the error names the start, the end and the last position sample, not only a count
+    with pytest.raises(TelemetryError, match=r"between the start at [\d.]+ s \(vehicle time, "
+                       r"\w+\) and the end at [\d.]+ s \(last sample: [\d.]+ s\)"):
+        load_run(path, 1)
 
 
 def test_a_position_reset_backwards_in_auto_is_not_the_end_of_the_run(tmp_path):
