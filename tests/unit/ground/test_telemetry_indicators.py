@@ -195,7 +195,7 @@ def test_a_run_without_position_telemetry_says_where_it_began_and_ended(tmp_path
     path = simulate_tlog(tmp_path / "instant.tlog", positions_until_s=0.0)
     # then the error names the start, the end and the last position sample, not only a count
     with pytest.raises(TelemetryError, match=r"between the start at [\d.]+ s \(vehicle time, "
-                       r"\w+\) and the end at [\d.]+ s \(last sample: [\d.]+ s\)"):
+                       r"[^)]+\) and the end at [\d.]+ s \(last sample: [\d.]+ s\)"):
         load_run(path, 1)
 
 
