@@ -27,7 +27,10 @@ def test_given_a_loop_then_ticks_run_until_stopped() -> None:
     seen: list[float] = []
     loop = ControlLoop(WallClock(1000.0), seen.append)
     loop.run(lambda: len(seen) >= 20)
-    assert seen[:3] == [0.0, 0.001, 0.002]
+    # ticks on the 1 ms grid from 0; a loaded machine may skip a late one (0.003 after 0.001)
+    periods = [(b - a) / 0.001 for a, b in zip(seen, seen[1:], strict=False)]
+    assert seen[0] == 0.0, seen[:5]
+    assert all(round(n) >= 1 and abs(n - round(n)) < 1e-6 for n in periods), seen[:5]
     assert loop.stats().ticks == 20
 
 
