@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from onboard.fractional import kernel as operator_kernel
+from onboard.fractional import make_operator
 from onboard.model_kernel import dynamics, njit
 
 if TYPE_CHECKING:
@@ -107,9 +109,9 @@ def _solve(a0: float, a1: float, s0: float, s1: float, d00: float, d01: float, d
 def step(g: np.ndarray, model: np.ndarray, mem: np.ndarray, start: bool, x: float, xd: float,
          phi: float, phid: float, x_ref: float, xd_ref: float, xdd_ref: float, phi_d: float,
          dt: float, diag: np.ndarray) -> float:
-    """One period of ``FaiHsmc.step`` (finite inputs, ``dt > 0``): the torque; ``mem`` and
-    ``diag`` (``DIAGNOSTICS``) in place. ``start``: the chains start now (first step or a new
-    period)."""
+    """One period of ``FaiHsmc.step`` with the integer chain (finite inputs, ``dt > 0``): the
+    torque; ``mem`` and ``diag`` (``DIAGNOSTICS``) in place. ``start``: the chains start now
+    (first step or a new period)."""
     e_x, e_phi = x_ref - x, phi_d - phi
     ed_x, ed_phi = xd_ref - xd, -phid
     f1, f2, g1, g2 = dynamics(model, xd, phi, phid)
@@ -132,6 +134,23 @@ def step(g: np.ndarray, model: np.ndarray, mem: np.ndarray, start: bool, x: floa
     sd2_0, sd2_1 = edd10 + two_k2 * ed_phi + k2_2 * e_phi, edd11
     sdd2_0 = (edd10 - mem[M_EDD_PREV + 1]) * inv_dt + two_k2 * edd10 + k2_2 * ed_phi
     sdd2_1 = edd11 * inv_dt + two_k2 * edd11
+    tau, u, saturated = law(g, mem, s1, sd1_0, sd1_1, sdd1_0, sdd1_1, s2, sd2_0, sd2_1, sdd2_0,
+                            sdd2_1, g1, g2, phi_d, e_x, e_phi, dt, diag)  # fmt: skip
+    if not saturated:  # IntegerSurfaceChain.commit
+        mem[M_INTEGRAL] += dt * e_x
+        mem[M_INTEGRAL + 1] += dt * e_phi
+    mem[M_EDD_PREV] = edd00 + edd01 * u
+    mem[M_EDD_PREV + 1] = edd10 + edd11 * u
+    return tau
+
+
+def law(g: np.ndarray, mem: np.ndarray, s1: float, sd1_0: float, sd1_1: float, sdd1_0: float,
+        sdd1_1: float, s2: float, sd2_0: float, sd2_1: float, sdd2_0: float, sdd2_1: float,
+        g1: float, g2: float, phi_d: float, e_x: float, e_phi: float, dt: float,
+        diag: np.ndarray) -> tuple[float, float, bool]:
+    """``FaiHsmc.step`` from the surfaces on (``S_i``; ``S_i'``, ``S_i''`` affine in ``u``): the
+    second layer (eq. 30), the law solved (eq. 41-42), the clamp, the adaptive laws, ``diag``.
+    ``(torque, u applied, saturated)``; the caller commits its chains with ``u``."""
     c1, c2 = g[G_C1], g[G_C2]
     ck2_0, ck2_1 = 2.0 * g[G_C1] * g[G_K1], 2.0 * g[G_C2] * g[G_K2]
     sl0, sl1 = c1 * sd1_0 + c2 * sd2_0, c1 * sd1_1 + c2 * sd2_1
@@ -143,16 +162,11 @@ def step(g: np.ndarray, model: np.ndarray, mem: np.ndarray, start: bool, x: floa
     # turns -0.0 into 0.0 there too (bit-identical, signed zeros included)
     low, high = -limit - 0.0, limit - 0.0
     u_raw = _solve(a0, a1, sl0, sl1, sd1_0, sd1_1, sd2_0, sd2_1, w0, w1, constant, g[G_EPS1],
-                   g[G_EPS2], 1.0 / g[G_BOUNDARY], low, high, u_prev)  # fmt: skip
+                   g[G_EPS2], 1.0 / g[G_BOUNDARY], low, high, mem[M_U_PREV])  # fmt: skip
     u_ff = u_raw + 0.0
     tau = -limit if u_ff < -limit else limit if u_ff > limit else u_ff
     saturated = abs(u_ff) >= limit
     u = tau - 0.0
-    if not saturated:  # IntegerSurfaceChain.commit
-        mem[M_INTEGRAL] += dt * e_x
-        mem[M_INTEGRAL + 1] += dt * e_phi
-    mem[M_EDD_PREV] = edd00 + edd01 * u
-    mem[M_EDD_PREV + 1] = edd10 + edd11 * u
     s_value = sl0 + sl1 * u
     sdot1, sdot2 = sd1_0 + sd1_1 * u, sd2_0 + sd2_1 * u
     if not saturated:  # _adapt_lyapunov_smooth
@@ -167,7 +181,7 @@ def step(g: np.ndarray, model: np.ndarray, mem: np.ndarray, start: bool, x: floa
     diag[5], diag[6], diag[7], diag[8] = mem[M_MU], mem[M_MU + 1], mem[M_ETA], mem[M_ETA + 1]
     diag[9], diag[10], diag[11] = ck2_0 * g1 + ck2_1 * g2, u_raw, 0.0
     diag[12], diag[13], diag[14], diag[15] = 1.0 if saturated else 0.0, phi_d, e_x, e_phi
-    return tau
+    return tau, u, saturated
 
 
 def _adapt_step(mem: np.ndarray, g: np.ndarray, i: int, s: float, s_i: float, sd_i: float,
@@ -183,20 +197,92 @@ def _adapt_step(mem: np.ndarray, g: np.ndarray, i: int, s: float, s_i: float, sd
     mem[M_ETA + i] = 0.0 if n < 0.0 else eta_max if n > eta_max else n
 
 
+def step_fractional(g: np.ndarray, model: np.ndarray, mem: np.ndarray, index: np.ndarray,
+                    coef: np.ndarray, state: np.ndarray, d_alpha: bool, start: bool, x: float,
+                    xd: float, phi: float, phid: float, x_ref: float, xd_ref: float,
+                    xdd_ref: float, phi_d: float, dt: float, diag: np.ndarray) -> float:
+    """:func:`step` with the fractional chains (``alpha < 1``): ``FractionalSurfaceChain`` or,
+    with ``d_alpha``, ``DAlphaSurfaceChain``, their operators in the bank ``index, coef, state``
+    (``CHAIN_OPERATORS`` per subsystem, in :func:`chain_orders`' order)."""
+    e_x, e_phi = x_ref - x, phi_d - phi
+    ed_x, ed_phi = xd_ref - xd, -phid
+    f1, f2, g1, g2 = dynamics(model, xd, phi, phid)
+    edd00, edd01 = xdd_ref - f1, -g1
+    edd10, edd11 = 0.0 - f2, -g2
+    if start:  # the chains' start: Caputo on e only
+        for k in range(2 * CHAIN_OPERATORS):
+            operator_kernel.reset(index, coef, state, k, 0.0)
+        operator_kernel.reset(index, coef, state, 0, e_x)
+        operator_kernel.reset(index, coef, state, CHAIN_OPERATORS, e_phi)
+    s1, sd1_0, sd1_1, sdd1_0, sdd1_1 = _evaluate(index, coef, state, 0, d_alpha, g[G_K1], e_x,
+                                                 ed_x, edd00, edd01)  # fmt: skip
+    s2, sd2_0, sd2_1, sdd2_0, sdd2_1 = _evaluate(index, coef, state, CHAIN_OPERATORS, d_alpha,
+                                                 g[G_K2], e_phi, ed_phi, edd10, edd11)  # fmt: skip
+    tau, u, _saturated = law(g, mem, s1, sd1_0, sd1_1, sdd1_0, sdd1_1, s2, sd2_0, sd2_1, sdd2_0,
+                             sdd2_1, g1, g2, phi_d, e_x, e_phi, dt, diag)  # fmt: skip
+    applied = edd00 + edd01 * u  # the chains' commit: e'' of the applied torque
+    operator_kernel.step(index, coef, state, 4, applied)
+    operator_kernel.step(index, coef, state, 5, applied)
+    applied = edd10 + edd11 * u
+    operator_kernel.step(index, coef, state, CHAIN_OPERATORS + 4, applied)
+    operator_kernel.step(index, coef, state, CHAIN_OPERATORS + 5, applied)
+    return tau
+
+
+def _evaluate(index: np.ndarray, coef: np.ndarray, state: np.ndarray, first: int,
+              d_alpha: bool, k: float, e: float, ed: float, edd0: float,
+              edd1: float) -> tuple[float, float, float, float, float]:
+    """One chain's ``evaluate`` (edd_ops = edd): ``S``, ``S'`` or ``D^a S`` (value, slope),
+    its derivative (value, slope); operators ``first ..`` in :func:`chain_orders`' order."""
+    two_k, k2 = 2.0 * k, k * k
+    op = operator_kernel
+    s = (op.step(index, coef, state, first, e) + two_k * e
+         + k2 * op.step(index, coef, state, first + 1, e))  # fmt: skip
+    p_free = op.preview(index, coef, state, first + 4, 0.0)
+    q_free = op.preview(index, coef, state, first + 5, 0.0)
+    p_gain = op.gain_now(index, coef, first + 4)
+    q_gain = op.gain_now(index, coef, first + 5)
+    if d_alpha:  # DAlphaSurfaceChain.evaluate
+        layer = (op.step(index, coef, state, first + 2, ed)
+                 + two_k * op.step(index, coef, state, first + 3, ed) + k2 * e)  # fmt: skip
+        free = p_free + two_k * q_free
+        gain = p_gain + two_k * q_gain
+        return s, layer, 0.0, free + gain * edd0 + k2 * ed, gain * edd1
+    s_dot = (op.step(index, coef, state, first + 2, ed) + two_k * ed
+             + k2 * op.step(index, coef, state, first + 3, ed))  # fmt: skip
+    free = p_free + k2 * q_free
+    gain = p_gain + k2 * q_gain
+    return s, s_dot, 0.0, free + gain * edd0 + two_k * edd0, gain * edd1 + two_k * edd1
+
+
+CHAIN_OPERATORS = 6
+"""Operators per fractional chain (:func:`chain_orders`)."""
+
+
+def chain_orders(alpha: float, second_layer: str) -> tuple[float, ...]:
+    """The orders of one chain's operators as ``faihsmc_surfaces`` builds them, paired
+    ``(P, Q)`` on ``e``, ``e'``, ``e''``: ``D^a, D^-a`` three times ("derivative"), or
+    ``D^a, D^-a`` then ``D^(2a-1), D^(a-1)`` twice ("d-alpha")."""
+    if second_layer == "d-alpha":
+        return alpha, -alpha, 2.0 * alpha - 1.0, alpha - 1.0, 2.0 * alpha - 1.0, alpha - 1.0
+    return (alpha, -alpha) * 3
+
+
 def supported(config: FaiHsmcConfig) -> bool:
-    """True when ``config`` is of the family the kernel transcribes (module docstring) and
+    """True when ``config`` is of the family the kernels transcribe (module docstring) and
     numba is there."""
     v = config.variant
-    return (njit is not None and config.gains.alpha == 1.0 and v.switching == "smooth"
-            and v.adaptation == "lyapunov" and v.torque_solve == "current"
-            and v.feedforward in ("model", "off"))  # fmt: skip
+    return (njit is not None and v.switching == "smooth" and v.adaptation == "lyapunov"
+            and v.torque_solve == "current" and v.feedforward in ("model", "off"))  # fmt: skip
 
 
 class CompiledLaw:
-    """The kernel's arrays for one controller: gains, model constants, memory, diagnostics."""
+    """The kernels' arrays for one controller: gains, model constants, memory, diagnostics and,
+    for ``alpha < 1``, the chains' operators (an :class:`~onboard.fractional.kernel.OperatorBank`
+    built for each new period, as the Python form builds its chains)."""
 
     def __init__(self, config: FaiHsmcConfig, model_constants: np.ndarray, limit_nm: float) -> None:
-        g = config.gains
+        g, v = config.gains, config.variant
         self._gains = np.array([g.k1, g.k2, g.c1, g.c2, g.eps1, g.eps2, g.rho1, g.rho2, g.kappa1,
                                 g.kappa2, g.sat_boundary, g.mu_max, g.eta_max, g.mu0, g.eta0,
                                 g.adapt_deadzone, g.leak_per_s, limit_nm])  # fmt: skip
@@ -204,9 +290,21 @@ class CompiledLaw:
         self._mem = np.zeros(MEMORY)
         self._diag = np.zeros(len(DIAGNOSTICS))
         self._dt_s = math.nan  # the period the chains started with (none yet)
+        self._fractional = g.alpha != 1.0  # faihsmc_surfaces.make_surface_chain's test
+        self._d_alpha = v.second_layer == "d-alpha"
+        self._orders = chain_orders(g.alpha, v.second_layer)
+        self._method, self._options = v.fractional, dict(v.fractional_options)
+        self._bank: operator_kernel.OperatorBank | None = None
+        self._bank_dt_s = math.nan
         self.reset()
-        step(self._gains, self._model, self._mem.copy(), True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-             0.0, 0.0, 0.002, self._diag)  # loaded from the disk cache (or compiled) now
+        mem = self._mem.copy()  # loaded from the disk cache (or compiled) now
+        if self._fractional:
+            bank = operator_kernel.pack([make_operator(0.5, 0.002) for _ in range(12)])
+            step_fractional(self._gains, self._model, mem, *bank, False, True, 0.0, 0.0, 0.0,
+                            0.0, 0.0, 0.0, 0.0, 0.0, 0.002, self._diag)  # fmt: skip
+        else:
+            step(self._gains, self._model, mem, True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                 0.002, self._diag)  # fmt: skip
 
     def reset(self) -> None:
         """As ``FaiHsmc.reset``: the estimates to ``mu0``/``eta0``, the chains restart."""
@@ -215,6 +313,16 @@ class CompiledLaw:
         mem[M_MU] = mem[M_MU + 1] = g[G_MU0]
         mem[M_ETA] = mem[M_ETA + 1] = g[G_ETA0]
         self._dt_s = math.nan
+
+    def _operators(self, dt_s: float) -> operator_kernel.OperatorBank:
+        """Both chains' operators for period ``dt_s`` (``faihsmc_surfaces``' constructors, so
+        their coefficients and errors); rebuilt only for a new period."""
+        if self._bank is None or dt_s != self._bank_dt_s:
+            k1, k2 = self._gains[G_K1], self._gains[G_K2]
+            operators = [make_operator(order, dt_s, self._method, **self._options)
+                         for _k in (k1, k2) for order in self._orders]  # fmt: skip
+            self._bank, self._bank_dt_s = operator_kernel.pack(operators), dt_s
+        return self._bank
 
     def step(
         self, state: PlanarState, reference: Reference, dt_s: float, phi_d: float
@@ -225,10 +333,20 @@ class CompiledLaw:
             # would go on into a torque
             raise OverflowError("math range error: phid**2")
         start = dt_s != self._dt_s
-        self._dt_s = dt_s
-        tau = step(self._gains, self._model, self._mem, start, state.x_m, state.xd_m_s,
-                   state.phi_rad, state.phid_rad_s, reference.x_m, reference.xd_m_s,
-                   reference.xdd_m_s2, phi_d, dt_s, self._diag)  # fmt: skip
+        if self._fractional:
+            bank = self._operators(dt_s) if start else self._bank
+            assert bank is not None
+            self._dt_s = dt_s
+            tau = step_fractional(self._gains, self._model, self._mem, bank.index, bank.coef,
+                                  bank.state, self._d_alpha, start, state.x_m, state.xd_m_s,
+                                  state.phi_rad, state.phid_rad_s, reference.x_m,
+                                  reference.xd_m_s, reference.xdd_m_s2, phi_d, dt_s,
+                                  self._diag)  # fmt: skip
+        else:
+            self._dt_s = dt_s
+            tau = step(self._gains, self._model, self._mem, start, state.x_m, state.xd_m_s,
+                       state.phi_rad, state.phid_rad_s, reference.x_m, reference.xd_m_s,
+                       reference.xdd_m_s2, phi_d, dt_s, self._diag)  # fmt: skip
         (s, s1, s2, sd1, sd2, mu1, mu2, eta1, eta2, den, u_raw, ff_nm, saturated, phi_d, e_x,
          e_phi) = self._diag.tolist()  # fmt: skip
         return tau, {  # a literal: twice as fast as dict(zip(DIAGNOSTICS, ...))
@@ -242,4 +360,7 @@ if njit is not None:
     _residual = njit(cache=True, nogil=True)(_residual)
     _solve = njit(cache=True, nogil=True)(_solve)
     _adapt_step = njit(cache=True, nogil=True)(_adapt_step)
+    law = njit(cache=True, nogil=True)(law)
     step = njit(cache=True, nogil=True)(step)
+    _evaluate = njit(cache=True, nogil=True)(_evaluate)
+    step_fractional = njit(cache=True, nogil=True)(step_fractional)
