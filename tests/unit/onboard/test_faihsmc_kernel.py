@@ -1,7 +1,8 @@
 """F-AIHSMC's compiled step (FAI_IMPL 1) against its Python form (FAI_IMPL 0): fed the same
 states, the same torque and the same internals (the diagnostics: S, S_i, S_i', mu_i, eta_i,
 the raw torque...), bit for bit, over desk runs through D1-D3
-(saturation, the adaptive laws, a restart) and on states far from the reference."""
+(saturation, the adaptive laws, a restart) and on states far from the reference; for the
+integer chain (alpha = 1) and the fractional ones (both second layers, CFE, Oustaloup, GL)."""
 
 from __future__ import annotations
 
@@ -49,6 +50,9 @@ class TwinController:
 
 @pytest.mark.parametrize(("preset", "experiment", "settings"), [
     ("default", 3, {}), ("paper-alpha1", 1, {}), ("default", 2, {"feedforward": "off"}),
+    ("fractional", 3, {}), ("fractional", 1, {"fractional": "gl"}),
+    ("fractional", 2, {"fractional": "oustaloup", "fractional_options": (("w_low_rad_s", 0.05),)}),
+    ("paper", 1, {}), ("paper", 2, {"second_layer": "d-alpha", "feedforward": "off"}),
 ])
 def test_desk_runs_are_bit_identical(preset: str, experiment: int,
                                      settings: dict[str, Any]) -> None:
@@ -57,8 +61,13 @@ def test_desk_runs_are_bit_identical(preset: str, experiment: int,
     assert twin.steps == run.trace.t_s.size > 9000
 
 
-def test_far_states_restarts_and_bad_input_are_bit_identical() -> None:
-    twin = TwinController()
+@pytest.mark.parametrize(("preset", "settings"), [
+    ("default", {}), ("fractional", {}), ("paper", {"fractional": "gl",
+                                                    "fractional_options": (("memory_s", 0.5),)}),
+])
+def test_far_states_restarts_and_bad_input_are_bit_identical(preset: str,
+                                                              settings: dict[str, Any]) -> None:
+    twin = TwinController(preset, **settings)
     rng = np.random.default_rng(3)
     for k in range(3000):
         if k % 700 == 0:
@@ -77,11 +86,23 @@ def test_far_states_restarts_and_bad_input_are_bit_identical() -> None:
 
 
 def test_only_the_transcribed_configurations_are_compiled() -> None:
-    assert supported(PRESETS["default"]) and supported(PRESETS["paper-alpha1"])
-    for preset in ("paper", "fractional", "paper-printed"):
-        assert not supported(PRESETS[preset])
-        assert FaiHsmc(PRESETS[preset])._kernel is None
-    assert not supported(config_with(PRESETS["default"], switching="sign"))
+    for preset in ("default", "paper-alpha1", "fractional", "paper"):
+        assert supported(PRESETS[preset]) and FaiHsmc(PRESETS[preset])._kernel is not None
+    assert not supported(PRESETS["paper-printed"])
+    assert FaiHsmc(PRESETS["paper-printed"])._kernel is None
+    for changes in ({"switching": "sign"}, {"adaptation": "off"}, {"torque_solve": "previous"},
+                    {"feedforward": "printed"}):
+        assert not supported(config_with(PRESETS["fractional"], **changes))  # type: ignore[arg-type]
+    assert FaiHsmc(config_with(PRESETS["fractional"], implementation="python"))._kernel is None
+
+
+def test_an_operator_the_python_form_refuses_is_refused_alike() -> None:
+    no_memory = config_with(PRESETS["fractional"], fractional="gl", fractional_options=(
+        ("memory_s", 0.0),))  # accepted by name, refused by the operator at the first step
+    for implementation in ("compiled", "python"):
+        controller = FaiHsmc(config_with(no_memory, implementation=implementation))
+        with pytest.raises(ValueError, match="GL memory"):
+            controller.step(PlanarState(0.0, 0.0, 0.0, 0.0), Reference(0.0, 1.0, 0.0), 0.002)
 
 
 def test_the_kernel_cache_goes_where_it_can_be_written(monkeypatch: pytest.MonkeyPatch) -> None:
