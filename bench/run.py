@@ -111,13 +111,14 @@ def control_step_us(name: str, steps: int = 5000, repeats: int = 5, preset: str 
             "p99": round(float(np.percentile(arr, 99)), 2)}
 
 
-def desk_speed_x_realtime(name: str, repeats: int = 3) -> float:
+def desk_speed_x_realtime(name: str, repeats: int = 3, preset: str = "default") -> float:
     """Simulated seconds per wall second of experiment 1 on the paper course at 500 Hz (ideal
     sensing: plant + controller in one process), median of ``repeats`` after one warm-up."""
     speeds = []
     for r in range(repeats + 1):
         t0 = time.perf_counter()
-        run = run_experiment(make_controller(name), DeskSetup(experiment=1, course="paper"))
+        run = run_experiment(make_controller(name, preset=preset),
+                             DeskSetup(experiment=1, course="paper"))
         if r:
             speeds.append(float(run.trace.t_s[-1]) / (time.perf_counter() - t0))
     return round(statistics.median(speeds), 1)
@@ -156,6 +157,26 @@ def fai_fractional_step_us() -> dict[str, Any]:
             for case, (preset, settings) in FRACTIONAL_CASES.items()}
 
 
+FAI_PRESETS = ("default", "paper-alpha1", "fractional", "paper", "paper-printed")
+"""F-AIHSMC's presets timed by ``fai_preset_step_us``."""
+
+
+def fai_preset_step_us() -> dict[str, Any]:
+    """``control_step_us`` of F-AIHSMC per preset, the Python form (FAI_IMPL 0) and the
+    compiled one (FAI_IMPL 1; the Python form where it is not supported), 3 x 2000 steps."""
+    return {f"{preset} {impl}": control_step_us("fai-hsmc", 2000, 3, preset,
+                                                 {"implementation": impl})
+            for preset in FAI_PRESETS for impl in ("python", "compiled")}  # fmt: skip
+
+
+def _desk_speeds() -> dict[str, float]:
+    """``desk_speed_x_realtime`` per controller and for F-AIHSMC's fractional preset."""
+    speeds = {name: desk_speed_x_realtime(name) for name in CONTROLLER_NAMES}
+    speeds["fai-hsmc --preset fractional"] = desk_speed_x_realtime("fai-hsmc",
+                                                                   preset="fractional")
+    return speeds
+
+
 def _per_controller(fn: Callable[[str], Any]) -> Callable[[], dict[str, Any]]:
     return lambda: {name: fn(name) for name in CONTROLLER_NAMES}
 
@@ -184,9 +205,12 @@ register("control_step_us", "us per Controller.step (p50/p99), 5 x 5000 steps al
 register("fai_fractional_step_us", "us per FaiHsmc.step (p50/p99) by second layer and "
          "operator (bench/run.py FRACTIONAL_CASES), 3 x 2000 steps after a warm-up",
          fai_fractional_step_us)
+register("fai_preset_step_us", "us per FaiHsmc.step (p50/p99) per preset, Python form against "
+         "compiled (bench/run.py FAI_PRESETS), 3 x 2000 steps after a warm-up",
+         fai_preset_step_us)
 register("desk_speed_x_realtime", "simulated s per wall s, in-process desk experiment 1 (paper "
-         "course, 500 Hz, ideal sensing: plant + controller), per controller, median of 3",
-         _per_controller(desk_speed_x_realtime))
+         "course, 500 Hz, ideal sensing: plant + controller), per controller and F-AIHSMC's "
+         "fractional preset, median of 3", _desk_speeds)
 register("desk_noisy_speed_x_realtime", "simulated s per wall s, desk experiment 1 with noisy "
          "sensing (emulated devices + the onboard estimator, 20 s), F-AIHSMC, median/min of 3",
          desk_noisy_speed_x_realtime)

@@ -170,7 +170,7 @@ class NominalModel:
         return np.array([self._m11, self._m3rl, self._m3l, self._m22, self.gravity_factor,
                          self._m3gl, float(self.with_friction), p.joint_viscous_nm_s_rad,
                          p.radius_m, self.sign_width_m_s, self._weight_n, p.rolling_resistance_m,
-                         self._drag_n_per_v2])  # fmt: skip
+                         self._drag_n_per_v2, 2.0])  # fmt: skip
 
     # --- eq. 13 ------------------------------------------------------------------------------
     def balance_angle_rad(self, xd_m_s: float, *, include_drag: bool = True) -> float:

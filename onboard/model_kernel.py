@@ -19,7 +19,9 @@ import numpy as np
 
 # the nominal model's constants (NominalModel.kernel_constants), in this order
 (M_M11, M_M3RL, M_M3L, M_M22, M_GRAVITY_FACTOR, M_M3GL, M_FRICTION, M_VISCOUS, M_RADIUS,
- M_SIGN_WIDTH, M_WEIGHT, M_ROLLING, M_DRAG) = range(13)  # fmt: skip
+ M_SIGN_WIDTH, M_WEIGHT, M_ROLLING, M_DRAG, M_SQUARE) = range(14)  # fmt: skip
+# M_SQUARE is 2.0, the exponent of phid**2 read at run time: numba turns a literal ``w**2`` into
+# ``w * w``, CPython calls libm's pow, and the two differ by an ulp for some ``w``
 
 
 
@@ -57,7 +59,7 @@ def dynamics(m: np.ndarray, v: float, phi: float, w: float) -> tuple[float, floa
     c = math.cos(phi)
     m11, m12, m21, m22 = m[M_M11], m[M_M3RL] * c, m[M_M3L] * c, m[M_M22]
     s = math.sin(phi)
-    pd2 = w**2
+    pd2 = w ** m[M_SQUARE]  # libm's pow, as CPython's phid**2
     r1 = -(-m[M_M3RL] * s * pd2)
     r2 = -(m[M_GRAVITY_FACTOR] * m[M_M3GL] * s)
     if m[M_FRICTION] != 0.0:

@@ -255,7 +255,10 @@ class FaiHsmc:
             self._phi_d_cache = (reference.xd_m_s, self.balance_angle_rad(reference.xd_m_s))
         phi_d = self._phi_d_cache[1]
         if self._kernel is not None:  # its memory holds the estimates (diagnostics mu1...)
-            self._tau_prev_nm, diagnostics = self._kernel.step(state, reference, dt_s, phi_d)
+            feedforward_nm = 0.0 if v.feedforward != "printed" else -(
+                self.model.compensation_torque_nm(state.xd_m_s, state.phi_rad, state.phid_rad_s))
+            self._tau_prev_nm, diagnostics = self._kernel.step(state, reference, dt_s, phi_d,
+                                                               feedforward_nm)
             return self._tau_prev_nm, diagnostics
         e_x, e_phi = reference.x_m - state.x_m, phi_d - state.phi_rad
         ed_x, ed_phi = reference.xd_m_s - state.xd_m_s, -state.phid_rad_s

@@ -27,7 +27,10 @@ if TYPE_CHECKING:
 
 # gains (as CompiledLaw packs them), in this order
 (G_K1, G_K2, G_C1, G_C2, G_EPS1, G_EPS2, G_RHO1, G_RHO2, G_KAPPA1, G_KAPPA2, G_BOUNDARY,
- G_MU_MAX, G_ETA_MAX, G_MU0, G_ETA0, G_ZONE, G_LEAK, G_LIMIT) = range(18)  # fmt: skip
+ G_MU_MAX, G_ETA_MAX, G_MU0, G_ETA0, G_ZONE, G_LEAK, G_LIMIT, G_ADAPTATION,
+ G_PREVIOUS) = range(20)  # fmt: skip
+ADAPTATIONS = ("lyapunov", "printed", "off")
+"""``FaiHsmcVariant.adaptation`` by its code ``g[G_ADAPTATION]``."""
 # memory: the two chains' integral and last e'', the adaptive estimates, the last torque
 M_INTEGRAL, M_EDD_PREV, M_MU, M_ETA, M_U_PREV = 0, 2, 4, 6, 8
 MEMORY = 9
@@ -108,10 +111,10 @@ def _solve(a0: float, a1: float, s0: float, s1: float, d00: float, d01: float, d
 
 def step(g: np.ndarray, model: np.ndarray, mem: np.ndarray, start: bool, x: float, xd: float,
          phi: float, phid: float, x_ref: float, xd_ref: float, xdd_ref: float, phi_d: float,
-         dt: float, diag: np.ndarray) -> float:
+         ff: float, dt: float, diag: np.ndarray) -> float:
     """One period of ``FaiHsmc.step`` with the integer chain (finite inputs, ``dt > 0``): the
     torque; ``mem`` and ``diag`` (``DIAGNOSTICS``) in place. ``start``: the chains start now
-    (first step or a new period)."""
+    (first step or a new period); ``ff``: the printed feed-forward ``-tau_fc`` (else 0.0)."""
     e_x, e_phi = x_ref - x, phi_d - phi
     ed_x, ed_phi = xd_ref - xd, -phid
     f1, f2, g1, g2 = dynamics(model, xd, phi, phid)
@@ -122,35 +125,46 @@ def step(g: np.ndarray, model: np.ndarray, mem: np.ndarray, start: bool, x: floa
         mem[M_INTEGRAL] = mem[M_INTEGRAL + 1] = 0.0
         mem[M_EDD_PREV] = edd00 + edd01 * u_prev
         mem[M_EDD_PREV + 1] = edd10 + edd11 * u_prev
+    eo00, eo01, eo10, eo11 = _operator_input(g, edd00, edd01, edd10, edd11, u_prev)
     inv_dt = 1.0 / dt
     two_k1, k1_2 = 2.0 * g[G_K1], g[G_K1] * g[G_K1]
     two_k2, k2_2 = 2.0 * g[G_K2], g[G_K2] * g[G_K2]
-    # IntegerSurfaceChain.evaluate, both subsystems (edd_ops = edd: the current torque)
+    # IntegerSurfaceChain.evaluate, both subsystems
     s1 = ed_x + two_k1 * e_x + k1_2 * (mem[M_INTEGRAL] + dt * e_x)
-    sd1_0, sd1_1 = edd00 + two_k1 * ed_x + k1_2 * e_x, edd01
-    sdd1_0 = (edd00 - mem[M_EDD_PREV]) * inv_dt + two_k1 * edd00 + k1_2 * ed_x
-    sdd1_1 = edd01 * inv_dt + two_k1 * edd01
+    sd1_0, sd1_1 = eo00 + two_k1 * ed_x + k1_2 * e_x, eo01
+    sdd1_0 = (eo00 - mem[M_EDD_PREV]) * inv_dt + two_k1 * edd00 + k1_2 * ed_x
+    sdd1_1 = eo01 * inv_dt + two_k1 * edd01
     s2 = ed_phi + two_k2 * e_phi + k2_2 * (mem[M_INTEGRAL + 1] + dt * e_phi)
-    sd2_0, sd2_1 = edd10 + two_k2 * ed_phi + k2_2 * e_phi, edd11
-    sdd2_0 = (edd10 - mem[M_EDD_PREV + 1]) * inv_dt + two_k2 * edd10 + k2_2 * ed_phi
-    sdd2_1 = edd11 * inv_dt + two_k2 * edd11
+    sd2_0, sd2_1 = eo10 + two_k2 * ed_phi + k2_2 * e_phi, eo11
+    sdd2_0 = (eo10 - mem[M_EDD_PREV + 1]) * inv_dt + two_k2 * edd10 + k2_2 * ed_phi
+    sdd2_1 = eo11 * inv_dt + two_k2 * edd11
     tau, u, saturated = law(g, mem, s1, sd1_0, sd1_1, sdd1_0, sdd1_1, s2, sd2_0, sd2_1, sdd2_0,
-                            sdd2_1, g1, g2, phi_d, e_x, e_phi, dt, diag)  # fmt: skip
+                            sdd2_1, g1, g2, phi_d, e_x, e_phi, ff, dt, diag)  # fmt: skip
     if not saturated:  # IntegerSurfaceChain.commit
         mem[M_INTEGRAL] += dt * e_x
         mem[M_INTEGRAL + 1] += dt * e_phi
-    mem[M_EDD_PREV] = edd00 + edd01 * u
-    mem[M_EDD_PREV + 1] = edd10 + edd11 * u
+    mem[M_EDD_PREV] = eo00 + eo01 * u
+    mem[M_EDD_PREV + 1] = eo10 + eo11 * u
     return tau
+
+
+def _operator_input(g: np.ndarray, edd00: float, edd01: float, edd10: float, edd11: float,
+                    u_prev: float) -> tuple[float, float, float, float]:
+    """``edd_ops`` of both subsystems (affine in ``u``): ``e''`` itself when the current torque
+    is solved for, ``(e''(u_prev), 0)`` in the printed reading (``torque_solve`` "previous")."""
+    if g[G_PREVIOUS] != 0.0:
+        return edd00 + edd01 * u_prev, 0.0, edd10 + edd11 * u_prev, 0.0
+    return edd00, edd01, edd10, edd11
 
 
 def law(g: np.ndarray, mem: np.ndarray, s1: float, sd1_0: float, sd1_1: float, sdd1_0: float,
         sdd1_1: float, s2: float, sd2_0: float, sd2_1: float, sdd2_0: float, sdd2_1: float,
-        g1: float, g2: float, phi_d: float, e_x: float, e_phi: float, dt: float,
+        g1: float, g2: float, phi_d: float, e_x: float, e_phi: float, ff: float, dt: float,
         diag: np.ndarray) -> tuple[float, float, bool]:
     """``FaiHsmc.step`` from the surfaces on (``S_i``; ``S_i'``, ``S_i''`` affine in ``u``): the
-    second layer (eq. 30), the law solved (eq. 41-42), the clamp, the adaptive laws, ``diag``.
-    ``(torque, u applied, saturated)``; the caller commits its chains with ``u``."""
+    second layer (eq. 30), the law solved (eq. 41-42), the clamp with the feed-forward ``ff``,
+    the adaptive laws, ``diag``. ``(torque, u applied, saturated)``; the caller commits its
+    chains with ``u``."""
     c1, c2 = g[G_C1], g[G_C2]
     ck2_0, ck2_1 = 2.0 * g[G_C1] * g[G_K1], 2.0 * g[G_C2] * g[G_K2]
     sl0, sl1 = c1 * sd1_0 + c2 * sd2_0, c1 * sd1_1 + c2 * sd2_1
@@ -158,18 +172,22 @@ def law(g: np.ndarray, mem: np.ndarray, s1: float, sd1_0: float, sd1_1: float, s
     w0, w1 = ck2_0 * mem[M_MU], ck2_1 * mem[M_MU + 1]
     constant = ck2_0 * mem[M_ETA] * s1 + ck2_1 * mem[M_ETA + 1] * s2
     limit = g[G_LIMIT]
-    # the Python form's "- feedforward_nm" / "+ feedforward_nm" with its 0.0 kept: x + 0.0
+    # the Python form's "- feedforward_nm" / "+ feedforward_nm", also with ff = 0.0: x + 0.0
     # turns -0.0 into 0.0 there too (bit-identical, signed zeros included)
-    low, high = -limit - 0.0, limit - 0.0
+    low, high = -limit - ff, limit - ff
     u_raw = _solve(a0, a1, sl0, sl1, sd1_0, sd1_1, sd2_0, sd2_1, w0, w1, constant, g[G_EPS1],
                    g[G_EPS2], 1.0 / g[G_BOUNDARY], low, high, mem[M_U_PREV])  # fmt: skip
-    u_ff = u_raw + 0.0
+    u_ff = u_raw + ff
     tau = -limit if u_ff < -limit else limit if u_ff > limit else u_ff
     saturated = abs(u_ff) >= limit
-    u = tau - 0.0
+    u = tau - ff
     s_value = sl0 + sl1 * u
     sdot1, sdot2 = sd1_0 + sd1_1 * u, sd2_0 + sd2_1 * u
-    if not saturated:  # _adapt_lyapunov_smooth
+    adaptation = g[G_ADAPTATION]
+    if not saturated and adaptation == 1.0:  # _adapt, the printed eq. 28
+        _adapt_printed_step(mem, g, 0, s1, sdot1, g[G_RHO1], g[G_KAPPA1], dt)
+        _adapt_printed_step(mem, g, 1, s2, sdot2, g[G_RHO2], g[G_KAPPA2], dt)
+    elif not saturated and adaptation == 0.0:  # _adapt_lyapunov_smooth
         zone, s = g[G_ZONE], s_value
         if zone > 0.0:
             s = s - zone if s > zone else s + zone if s < -zone else 0.0
@@ -179,7 +197,7 @@ def law(g: np.ndarray, mem: np.ndarray, s1: float, sd1_0: float, sd1_1: float, s
     mem[M_U_PREV] = u
     diag[0], diag[1], diag[2], diag[3], diag[4] = s_value, s1, s2, sdot1, sdot2
     diag[5], diag[6], diag[7], diag[8] = mem[M_MU], mem[M_MU + 1], mem[M_ETA], mem[M_ETA + 1]
-    diag[9], diag[10], diag[11] = ck2_0 * g1 + ck2_1 * g2, u_raw, 0.0
+    diag[9], diag[10], diag[11] = ck2_0 * g1 + ck2_1 * g2, u_raw, ff
     diag[12], diag[13], diag[14], diag[15] = 1.0 if saturated else 0.0, phi_d, e_x, e_phi
     return tau, u, saturated
 
@@ -197,10 +215,25 @@ def _adapt_step(mem: np.ndarray, g: np.ndarray, i: int, s: float, s_i: float, sd
     mem[M_ETA + i] = 0.0 if n < 0.0 else eta_max if n > eta_max else n
 
 
+def _adapt_printed_step(mem: np.ndarray, g: np.ndarray, i: int, s_i: float, sd_i: float,
+                        rho: float, kappa: float, dt: float) -> None:
+    """One subsystem of ``_adapt`` with the printed laws (eq. 28): ``mu_i' = rho_i S_i
+    sign(S_i')``, ``eta_i' = kappa_i S_i``, no dead zone, no leakage, bounds +-max."""
+    sign = 1.0 if sd_i > 0.0 else -1.0 if sd_i < 0.0 else 0.0
+    mu_rate, eta_rate, leak = rho * s_i * sign, kappa * s_i, 0.0
+    mu, eta = mem[M_MU + i], mem[M_ETA + i]
+    m = mu + mu_rate * dt - leak * (mu - g[G_MU0])
+    n = eta + eta_rate * dt - leak * (eta - g[G_ETA0])
+    mu_max, eta_max = g[G_MU_MAX], g[G_ETA_MAX]
+    mem[M_MU + i] = -mu_max if m < -mu_max else mu_max if m > mu_max else m
+    mem[M_ETA + i] = -eta_max if n < -eta_max else eta_max if n > eta_max else n
+
+
 def step_fractional(g: np.ndarray, model: np.ndarray, mem: np.ndarray, index: np.ndarray,
                     coef: np.ndarray, state: np.ndarray, d_alpha: bool, start: bool, x: float,
                     xd: float, phi: float, phid: float, x_ref: float, xd_ref: float,
-                    xdd_ref: float, phi_d: float, dt: float, diag: np.ndarray) -> float:
+                    xdd_ref: float, phi_d: float, ff: float, dt: float,
+                    diag: np.ndarray) -> float:
     """:func:`step` with the fractional chains (``alpha < 1``): ``FractionalSurfaceChain`` or,
     with ``d_alpha``, ``DAlphaSurfaceChain``, their operators in the bank ``index, coef, state``
     (``CHAIN_OPERATORS`` per subsystem, in :func:`chain_orders`' order)."""
@@ -214,26 +247,29 @@ def step_fractional(g: np.ndarray, model: np.ndarray, mem: np.ndarray, index: np
             operator_kernel.reset(index, coef, state, k, 0.0)
         operator_kernel.reset(index, coef, state, 0, e_x)
         operator_kernel.reset(index, coef, state, CHAIN_OPERATORS, e_phi)
+    eo00, eo01, eo10, eo11 = _operator_input(g, edd00, edd01, edd10, edd11, mem[M_U_PREV])
     s1, sd1_0, sd1_1, sdd1_0, sdd1_1 = _evaluate(index, coef, state, 0, d_alpha, g[G_K1], e_x,
-                                                 ed_x, edd00, edd01)  # fmt: skip
+                                                 ed_x, edd00, edd01, eo00, eo01)  # fmt: skip
     s2, sd2_0, sd2_1, sdd2_0, sdd2_1 = _evaluate(index, coef, state, CHAIN_OPERATORS, d_alpha,
-                                                 g[G_K2], e_phi, ed_phi, edd10, edd11)  # fmt: skip
+                                                 g[G_K2], e_phi, ed_phi, edd10, edd11, eo10,
+                                                 eo11)  # fmt: skip
     tau, u, _saturated = law(g, mem, s1, sd1_0, sd1_1, sdd1_0, sdd1_1, s2, sd2_0, sd2_1, sdd2_0,
-                             sdd2_1, g1, g2, phi_d, e_x, e_phi, dt, diag)  # fmt: skip
-    applied = edd00 + edd01 * u  # the chains' commit: e'' of the applied torque
+                             sdd2_1, g1, g2, phi_d, e_x, e_phi, ff, dt, diag)  # fmt: skip
+    applied = eo00 + eo01 * u  # the chains' commit: the e'' fed, of the applied torque
     operator_kernel.step(index, coef, state, 4, applied)
     operator_kernel.step(index, coef, state, 5, applied)
-    applied = edd10 + edd11 * u
+    applied = eo10 + eo11 * u
     operator_kernel.step(index, coef, state, CHAIN_OPERATORS + 4, applied)
     operator_kernel.step(index, coef, state, CHAIN_OPERATORS + 5, applied)
     return tau
 
 
 def _evaluate(index: np.ndarray, coef: np.ndarray, state: np.ndarray, first: int,
-              d_alpha: bool, k: float, e: float, ed: float, edd0: float,
-              edd1: float) -> tuple[float, float, float, float, float]:
-    """One chain's ``evaluate`` (edd_ops = edd): ``S``, ``S'`` or ``D^a S`` (value, slope),
-    its derivative (value, slope); operators ``first ..`` in :func:`chain_orders`' order."""
+              d_alpha: bool, k: float, e: float, ed: float, edd0: float, edd1: float,
+              eo0: float, eo1: float) -> tuple[float, float, float, float, float]:
+    """One chain's ``evaluate(e, ed, edd, edd_ops)``: ``S``, ``S'`` or ``D^a S`` (value,
+    slope), its derivative (value, slope); operators ``first ..`` in :func:`chain_orders`'
+    order."""
     two_k, k2 = 2.0 * k, k * k
     op = operator_kernel
     s = (op.step(index, coef, state, first, e) + two_k * e
@@ -247,12 +283,12 @@ def _evaluate(index: np.ndarray, coef: np.ndarray, state: np.ndarray, first: int
                  + two_k * op.step(index, coef, state, first + 3, ed) + k2 * e)  # fmt: skip
         free = p_free + two_k * q_free
         gain = p_gain + two_k * q_gain
-        return s, layer, 0.0, free + gain * edd0 + k2 * ed, gain * edd1
+        return s, layer, 0.0, free + gain * eo0 + k2 * ed, gain * eo1
     s_dot = (op.step(index, coef, state, first + 2, ed) + two_k * ed
              + k2 * op.step(index, coef, state, first + 3, ed))  # fmt: skip
     free = p_free + k2 * q_free
     gain = p_gain + k2 * q_gain
-    return s, s_dot, 0.0, free + gain * edd0 + two_k * edd0, gain * edd1 + two_k * edd1
+    return s, s_dot, 0.0, free + gain * eo0 + two_k * edd0, gain * eo1 + two_k * edd1
 
 
 CHAIN_OPERATORS = 6
@@ -271,9 +307,7 @@ def chain_orders(alpha: float, second_layer: str) -> tuple[float, ...]:
 def supported(config: FaiHsmcConfig) -> bool:
     """True when ``config`` is of the family the kernels transcribe (module docstring) and
     numba is there."""
-    v = config.variant
-    return (njit is not None and v.switching == "smooth" and v.adaptation == "lyapunov"
-            and v.torque_solve == "current" and v.feedforward in ("model", "off"))  # fmt: skip
+    return njit is not None and config.variant.switching == "smooth"
 
 
 class CompiledLaw:
@@ -285,7 +319,9 @@ class CompiledLaw:
         g, v = config.gains, config.variant
         self._gains = np.array([g.k1, g.k2, g.c1, g.c2, g.eps1, g.eps2, g.rho1, g.rho2, g.kappa1,
                                 g.kappa2, g.sat_boundary, g.mu_max, g.eta_max, g.mu0, g.eta0,
-                                g.adapt_deadzone, g.leak_per_s, limit_nm])  # fmt: skip
+                                g.adapt_deadzone, g.leak_per_s, limit_nm,
+                                ADAPTATIONS.index(v.adaptation),
+                                float(v.torque_solve == "previous")])  # fmt: skip
         self._model = model_constants
         self._mem = np.zeros(MEMORY)
         self._diag = np.zeros(len(DIAGNOSTICS))
@@ -301,10 +337,10 @@ class CompiledLaw:
         if self._fractional:
             bank = operator_kernel.pack([make_operator(0.5, 0.002) for _ in range(12)])
             step_fractional(self._gains, self._model, mem, *bank, False, True, 0.0, 0.0, 0.0,
-                            0.0, 0.0, 0.0, 0.0, 0.0, 0.002, self._diag)  # fmt: skip
+                            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.002, self._diag)  # fmt: skip
         else:
             step(self._gains, self._model, mem, True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                 0.002, self._diag)  # fmt: skip
+                 0.0, 0.002, self._diag)  # fmt: skip
 
     def reset(self) -> None:
         """As ``FaiHsmc.reset``: the estimates to ``mu0``/``eta0``, the chains restart."""
@@ -325,9 +361,11 @@ class CompiledLaw:
         return self._bank
 
     def step(
-        self, state: PlanarState, reference: Reference, dt_s: float, phi_d: float
+        self, state: PlanarState, reference: Reference, dt_s: float, phi_d: float,
+        feedforward_nm: float,
     ) -> tuple[float, dict[str, float]]:
-        """``FaiHsmc.step`` for finite inputs and ``dt_s > 0``: torque and diagnostics."""
+        """``FaiHsmc.step`` for finite inputs and ``dt_s > 0``: torque and diagnostics
+        (``feedforward_nm``: the printed ``-tau_fc``, else 0.0)."""
         if not math.isfinite(state.phid_rad_s * state.phid_rad_s):
             # where the Python form's phid**2 raises (before any state changes); numba's inf
             # would go on into a torque
@@ -340,13 +378,13 @@ class CompiledLaw:
             tau = step_fractional(self._gains, self._model, self._mem, bank.index, bank.coef,
                                   bank.state, self._d_alpha, start, state.x_m, state.xd_m_s,
                                   state.phi_rad, state.phid_rad_s, reference.x_m,
-                                  reference.xd_m_s, reference.xdd_m_s2, phi_d, dt_s,
-                                  self._diag)  # fmt: skip
+                                  reference.xd_m_s, reference.xdd_m_s2, phi_d,
+                                  feedforward_nm, dt_s, self._diag)  # fmt: skip
         else:
             self._dt_s = dt_s
             tau = step(self._gains, self._model, self._mem, start, state.x_m, state.xd_m_s,
                        state.phi_rad, state.phid_rad_s, reference.x_m, reference.xd_m_s,
-                       reference.xdd_m_s2, phi_d, dt_s, self._diag)  # fmt: skip
+                       reference.xdd_m_s2, phi_d, feedforward_nm, dt_s, self._diag)  # fmt: skip
         (s, s1, s2, sd1, sd2, mu1, mu2, eta1, eta2, den, u_raw, ff_nm, saturated, phi_d, e_x,
          e_phi) = self._diag.tolist()  # fmt: skip
         return tau, {  # a literal: twice as fast as dict(zip(DIAGNOSTICS, ...))
@@ -360,6 +398,8 @@ if njit is not None:
     _residual = njit(cache=True, nogil=True)(_residual)
     _solve = njit(cache=True, nogil=True)(_solve)
     _adapt_step = njit(cache=True, nogil=True)(_adapt_step)
+    _adapt_printed_step = njit(cache=True, nogil=True)(_adapt_printed_step)
+    _operator_input = njit(cache=True, nogil=True)(_operator_input)
     law = njit(cache=True, nogil=True)(law)
     step = njit(cache=True, nogil=True)(step)
     _evaluate = njit(cache=True, nogil=True)(_evaluate)

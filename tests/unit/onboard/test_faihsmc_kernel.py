@@ -53,6 +53,8 @@ class TwinController:
     ("fractional", 3, {}), ("fractional", 1, {"fractional": "gl"}),
     ("fractional", 2, {"fractional": "oustaloup", "fractional_options": (("w_low_rad_s", 0.05),)}),
     ("paper", 1, {}), ("paper", 2, {"second_layer": "d-alpha", "feedforward": "off"}),
+    ("paper-printed", 3, {}), ("paper-printed", 1, {"alpha": 1.0}),
+    ("default", 3, {"adaptation": "printed"}), ("default", 2, {"adaptation": "off"}),
 ])
 def test_desk_runs_are_bit_identical(preset: str, experiment: int,
                                      settings: dict[str, Any]) -> None:
@@ -61,9 +63,16 @@ def test_desk_runs_are_bit_identical(preset: str, experiment: int,
     assert twin.steps == run.trace.t_s.size > 9000
 
 
+def test_the_printed_reading_is_bit_identical_until_the_robot_falls() -> None:
+    twin = TwinController("fractional", torque_solve="previous", feedforward="printed")
+    run = run_experiment(twin, DeskSetup(experiment=1))  # type: ignore[arg-type]
+    assert twin.steps == run.trace.t_s.size > 200 and twin.saturated > 200
+
+
 @pytest.mark.parametrize(("preset", "settings"), [
     ("default", {}), ("fractional", {}), ("paper", {"fractional": "gl",
                                                     "fractional_options": (("memory_s", 0.5),)}),
+    ("paper-printed", {}), ("paper-printed", {"alpha": 1.0, "adaptation": "off"}),
 ])
 def test_far_states_restarts_and_bad_input_are_bit_identical(preset: str,
                                                               settings: dict[str, Any]) -> None:
@@ -85,15 +94,12 @@ def test_far_states_restarts_and_bad_input_are_bit_identical(preset: str,
     twin.step(PlanarState(0.1, 3.0, 0.2, 0.0), Reference(0.1, 3.0, 0.0), 0.002)  # unchanged
 
 
-def test_only_the_transcribed_configurations_are_compiled() -> None:
-    for preset in ("default", "paper-alpha1", "fractional", "paper"):
+def test_every_preset_is_compiled_and_sign_switching_is_not() -> None:
+    for preset in PRESETS:
         assert supported(PRESETS[preset]) and FaiHsmc(PRESETS[preset])._kernel is not None
-    assert not supported(PRESETS["paper-printed"])
-    assert FaiHsmc(PRESETS["paper-printed"])._kernel is None
-    for changes in ({"switching": "sign"}, {"adaptation": "off"}, {"torque_solve": "previous"},
-                    {"feedforward": "printed"}):
-        assert not supported(config_with(PRESETS["fractional"], **changes))  # type: ignore[arg-type]
-    assert FaiHsmc(config_with(PRESETS["fractional"], implementation="python"))._kernel is None
+    for preset in ("default", "fractional"):
+        assert not supported(config_with(PRESETS[preset], switching="sign"))
+        assert FaiHsmc(config_with(PRESETS[preset], implementation="python"))._kernel is None
 
 
 def test_an_operator_the_python_form_refuses_is_refused_alike() -> None:
