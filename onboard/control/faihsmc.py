@@ -93,7 +93,8 @@ class FaiHsmcVariant:
       for alpha < 1; the same law at alpha = 1). ``S_i'`` in ``sat`` and the laws becomes
       ``D^a S_i`` with it.
     - ``implementation``: "compiled" runs the step in :mod:`.faihsmc_kernel` where it supports
-      the configuration (bit-identical), else (and with "python") this module's form.
+      the configuration (every "smooth" one; bit-identical), else (and with "python") this
+      module's form.
     """
 
     fractional: Literal["cfe", "oustaloup", "gl"] = "cfe"

@@ -1,13 +1,18 @@
-"""F-AIHSMC's step compiled with numba, for the configurations of the default's family: the
-integer chain (``alpha = 1``, eq. 20), the smooth switching (eq. 41-42), the Lyapunov laws
-with dead zone and leakage, the current torque solved (Newton, then Illinois regula falsi) and
-the model feed-forward (or none). :class:`~onboard.control.faihsmc.FaiHsmc` with
-``FAI_IMPL = 1`` runs it where :func:`supported` says so, its Python form otherwise.
+"""F-AIHSMC's step compiled with numba for every configuration with smooth switching (eq.
+41-42): the integer chain (``alpha = 1``, eq. 20) or the fractional ones (``alpha < 1``, eq.
+21-22 or the "d-alpha" layer, their operators in an :class:`~onboard.fractional.kernel.
+OperatorBank`: CFE, Oustaloup or GL), the current torque solved (Newton, then Illinois regula
+falsi) or the previous one fed (the printed reading), the Lyapunov laws with dead zone and
+leakage, the printed ones (eq. 28) or none, the model feed-forward, none or the printed
+``tau_fc`` (computed by the Python model and passed in). :class:`~onboard.control.faihsmc.
+FaiHsmc` with ``FAI_IMPL = 1`` runs it where :func:`supported` says so, its Python form
+otherwise ("sign" switching: the ablation of eq. 29 and 34, not transcribed).
 
-A transcription of ``FaiHsmc.step`` with ``IntegerSurfaceChain``, ``_newton_smooth``,
-``_solve`` on the smooth ``_ReachingLaw`` and ``_adapt_lyapunov_smooth``: the same scalar
-operations in the same order (no ``fastmath``), so the same torque and internals bit for bit
-(tests/unit/onboard/test_faihsmc_kernel.py). The state lives in one array (``MEMORY``).
+A transcription of ``FaiHsmc.step`` with ``faihsmc_surfaces``' chains, ``_newton_smooth``,
+``_solve`` on the smooth ``_ReachingLaw``, ``_adapt_lyapunov_smooth`` and ``_adapt``: the same
+scalar operations in the same order (no ``fastmath``), so the same torque and internals bit for
+bit (tests/unit/onboard/test_faihsmc_kernel.py). The state lives in one array (``MEMORY``) and
+the operators' bank, both allocated once (the bank again for a new period).
 """
 
 from __future__ import annotations
@@ -375,7 +380,7 @@ class CompiledLaw:
             bank = self._operators(dt_s) if start else self._bank
             assert bank is not None
             self._dt_s = dt_s
-            tau = step_fractional(self._gains, self._model, self._mem, bank.index, bank.coef,
+            tau = step_fractional(self._gains, self._model, self._mem, bank.layout, bank.coef,
                                   bank.state, self._d_alpha, start, state.x_m, state.xd_m_s,
                                   state.phi_rad, state.phid_rad_s, reference.x_m,
                                   reference.xd_m_s, reference.xdd_m_s2, phi_d,

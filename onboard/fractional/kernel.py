@@ -33,10 +33,10 @@ S_OFFSET, S_Z = 0, 1
 
 
 class OperatorBank(NamedTuple):
-    """Operators packed for the kernels: ``index`` (int64, one row per operator), ``coef`` and
-    ``state`` (float64, flat)."""
+    """Operators packed for the kernels: ``layout`` (int64, one row per operator: the kernels'
+    ``index``), ``coef`` and ``state`` (float64, flat)."""
 
-    index: np.ndarray
+    layout: np.ndarray
     coef: np.ndarray
     state: np.ndarray
 

@@ -10,8 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from onboard.fractional import FractionalOperator, make_operator
-from onboard.fractional import kernel
+from onboard.fractional import FractionalOperator, kernel, make_operator
 from onboard.fractional.kernel import CompiledOperator, pack
 
 ALPHA = 0.795944  # the fractional preset's
