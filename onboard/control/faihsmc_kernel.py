@@ -340,7 +340,7 @@ class CompiledLaw:
         self.reset()
         mem = self._mem.copy()  # loaded from the disk cache (or compiled) now
         if self._fractional:
-            bank = operator_kernel.pack([make_operator(0.5, 0.002) for _ in range(12)])
+            bank = operator_kernel.pass_through_bank(2 * CHAIN_OPERATORS)
             step_fractional(self._gains, self._model, mem, *bank, False, True, 0.0, 0.0, 0.0,
                             0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.002, self._diag)  # fmt: skip
         else:

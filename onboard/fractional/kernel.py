@@ -63,6 +63,13 @@ def pack(operators: Sequence[FractionalOperator]) -> OperatorBank:
                         np.zeros(state_size))  # fmt: skip
 
 
+def pass_through_bank(count: int) -> OperatorBank:
+    """``count`` operators without sections (output = input): a bank to load the kernels with
+    before the real operators are known (no scipy design)."""
+    layout = np.array([[KIND_SOS, 0, 3 * k, k, 0] for k in range(count)], dtype=np.int64)
+    return OperatorBank(layout, np.zeros(3 * count), np.zeros(count))
+
+
 def reset(index: np.ndarray, coef: np.ndarray, state: np.ndarray, k: int,
           initial_value: float) -> None:
     """``reset(initial_value)`` of operator ``k``: history to zero, the Caputo offset for
