@@ -359,9 +359,8 @@ class CompiledLaw:
         """Both chains' operators for period ``dt_s`` (``faihsmc_surfaces``' constructors, so
         their coefficients and errors); rebuilt only for a new period."""
         if self._bank is None or dt_s != self._bank_dt_s:
-            k1, k2 = self._gains[G_K1], self._gains[G_K2]
             operators = [make_operator(order, dt_s, self._method, **self._options)
-                         for _k in (k1, k2) for order in self._orders]  # fmt: skip
+                         for _subsystem in range(2) for order in self._orders]  # fmt: skip
             self._bank, self._bank_dt_s = operator_kernel.pack(operators), dt_s
         return self._bank
 
