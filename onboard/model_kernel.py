@@ -8,6 +8,7 @@ where numba is missing (the Python forms then run everywhere).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import tempfile
@@ -41,7 +42,34 @@ def use_writable_cache_dir(environ: MutableMapping[str, str] = os.environ) -> No
     environ["NUMBA_CACHE_DIR"] = str(own)
 
 
+KERNEL_SOURCES = ("model_kernel.py", "fractional/kernel.py", "control/faihsmc_kernel.py",
+                  "estimation/ekf_kernel.py")
+"""The onboard modules of numba kernels; a kernel's cache holds the kernels it calls inlined."""
+
+
+def drop_stale_kernel_caches(root: Path = Path(__file__).parent) -> None:
+    """numba revalidates a cached kernel against its own file only, not the files of the kernels
+    it calls (a changed ``dynamics`` would leave ``faihsmc_kernel``'s cached copy stale): when
+    any of :data:`KERNEL_SOURCES` changed since the last start, the caches beside them are
+    dropped. Checked by a hash of the sources in ``__pycache__``; skipped where that is
+    read-only (an installed wheel is replaced whole, with new stamps for every file)."""
+    sources = [root / name for name in KERNEL_SOURCES]
+    try:
+        digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
+        marker = root / "__pycache__" / "spherepilot-kernels.sha256"
+        if marker.exists() and marker.read_text() == digest:
+            return
+        for source in sources:
+            for cached in (source.parent / "__pycache__").glob(f"{source.stem}.*.nb[ic]"):
+                cached.unlink(missing_ok=True)
+        marker.parent.mkdir(exist_ok=True)
+        marker.write_text(digest)
+    except OSError:
+        return
+
+
 use_writable_cache_dir()
+drop_stale_kernel_caches()
 njit: Callable[..., Any] | None
 try:  # numba is a dependency; the Python forms run without it
     from numba import njit
