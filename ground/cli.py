@@ -234,9 +234,10 @@ def _add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
                     "catalog and print the indicators from telemetry (an experiment's beside "
                     "the paper's; a profile's per segment) with progress on stderr.")
     _experiment_args(p, default_exp=None)
-    p.add_argument("--course", choices=("paper", "flat"), default="paper",
+    p.add_argument("--course", choices=("paper", "harsh", "identified", "flat"), default="paper",
                    help="the course the vehicle drives on (serve --course): its features D1-D3 "
-                        "are reported and plotted, a flat course has none (default paper)")
+                        "are reported and plotted, a flat course has none (default paper, an "
+                        "alias of harsh)")
     p.set_defaults(handler=run_command.run_handler)
 
 

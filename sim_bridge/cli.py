@@ -15,6 +15,7 @@ from importlib.metadata import version
 from typing import cast
 
 from onboard.closed_pipe import run_quietly_on_closed_pipe
+from sim_bridge.plant.course import COURSE_NAMES
 from sim_bridge.serve import add_serve_parser
 from sim_bridge.study_cli import add_study_parsers
 from sim_bridge.tuning.cli import add_tune_parser
@@ -135,7 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--gains", help="a gains TOML file (as written by 'tune')")
     exp.add_argument("--fractional", choices=("cfe", "oustaloup", "gl"))
     exp.add_argument("--gravity-factor", type=float, choices=(1.0, 2.0))
-    exp.add_argument("--course", choices=("paper", "flat"), default="paper")
+    exp.add_argument("--course", choices=COURSE_NAMES, default="paper",
+                     help="harsh (alias paper, the default), identified or flat")
     exp.add_argument(
         "--sensors", choices=("ideal", "noisy"), default="ideal",
         help="ideal: the controller sees the true state; noisy: emulated drives, IMU and RTK "

@@ -51,7 +51,9 @@ class DeskSetup:
     """Everything but the controller: experiment number, course, rate and convergence band."""
 
     experiment: int = 1
-    course: str = "paper"
+    course: str | Course = "paper"
+    """A name of :data:`~sim_bridge.plant.course.COURSE_NAMES`, or a course built by hand
+    (ideal sensing only: the course identification, :mod:`sim_bridge.study_course_id`)."""
     rate_hz: float = 500.0
     band: Band = field(default_factory=Band)
     plant_params: PlantParams = field(default_factory=PlantParams)
@@ -98,6 +100,8 @@ def make_rig(setup: DeskSetup, course: Course) -> Rig:
     if setup.sensors == "ideal":
         return IdealRig(setup.plant_params, course)
     if setup.sensors == "noisy":
+        if isinstance(setup.course, Course):
+            raise ValueError("noisy sensing needs a named course (the emulated robot's config)")
         config = SimConfig(rate_hz=setup.rate_hz, course=setup.course, seed=setup.seed,
                            plant=setup.plant_params, course_height_scale=setup.height_scale)
         return SensedRig(config)
@@ -113,7 +117,8 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
     150 deg is declared lost and the run stops there (reported as not converged)."""
     setup = setup or DeskSetup()
     exp = desk_experiment(setup)
-    course = Course.named(setup.course, setup.height_scale)
+    course = (setup.course if isinstance(setup.course, Course)
+              else Course.named(setup.course, setup.height_scale))
     rig = make_rig(setup, course)
     controller.reset()
     dt_s = 1.0 / setup.rate_hz
@@ -164,7 +169,7 @@ def run_experiment(controller: Controller, setup: DeskSetup | None = None) -> De
         source="desk",
         extra={
             "wall_s": round(wall_s, 3),
-            "course": setup.course,
+            "course": setup.course if isinstance(setup.course, str) else course.name,
             "rate_hz": setup.rate_hz,
             "lost": lost,
             "feature_reached_s": reached,

@@ -1,7 +1,8 @@
 """``spherepilot-sim serve``: run the plant and the emulated devices until stopped.
 
-``serve [--lockstep | --realtime] [--speedup X] [--rate-hz N] [--course {paper,flat}]
-[--seed N] [--endpoints FILE] [--faults FILE] [fault flags] [--duration S]
+``serve [--lockstep | --realtime] [--speedup X] [--rate-hz N]
+[--course {paper,harsh,identified,flat}] [--seed N] [--endpoints FILE] [--faults FILE]
+[fault flags] [--duration S]
 [--free-run-after S] [--truth-log FILE] [--config FILE] [--can-interface NAME
 --can-channel CHANNEL [--can-bitrate BIT_S]]``
 
@@ -30,7 +31,8 @@ from types import FrameType
 from typing import Any
 
 from sim_bridge.faults import FaultConfig, FaultConfigError, faults_from_flags, load_faults
-from sim_bridge.simulation import COURSES, SimConfig
+from sim_bridge.plant.course import COURSE_NAMES
+from sim_bridge.simulation import SimConfig
 
 
 def _positive(text: str) -> float:
@@ -67,7 +69,7 @@ def add_serve_parser(sub: Any) -> None:
                    help="realtime: run X times faster; lockstep: at most X times real time")
     p.add_argument("--rate-hz", type=_positive, default=500.0, metavar="N",
                    help="control rate: plant step and encoder frames (default 500)")
-    p.add_argument("--course", choices=COURSES, default="paper")
+    p.add_argument("--course", choices=COURSE_NAMES, default="paper")
     p.add_argument("--seed", type=int, default=0, help="sensor-noise and fault seed")
     p.add_argument("--endpoints", type=Path, metavar="FILE",
                    help="write the endpoints JSON here (atomically)")

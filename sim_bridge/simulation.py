@@ -26,7 +26,6 @@ from sim_bridge.plant import Course, Plant, PlantParams, PlantState
 _EPS_S = 1e-9
 LONG_AXIS_NODE = 0
 SHORT_AXIS_NODE = 1
-COURSES = ("paper", "flat")
 TRUTH_COLUMNS = (
     ("t_s", "s"), ("x_m", "m"), ("xd_m_s", "m/s"), ("phi_rad", "rad"), ("phid_rad_s", "rad/s"),
     ("motor_torque_nm", "N.m"), ("drive_torque_nm", "N.m"), ("axis_state", ""),

@@ -11,6 +11,7 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
+from sim_bridge.plant.course import COURSE_NAMES
 from sim_bridge.study_common import add_common
 
 DEFAULT_SPEEDS_M_S = (3.0, 3.5, 4.0, 5.0, 6.0, 8.0)
@@ -30,6 +31,8 @@ def add_study_parsers(sub: Any) -> None:
     compare = sub.add_parser(
         "compare", help="the paper's Tables 2-5 and Fig. 6-9 from the desk (all controllers)")
     add_common(compare)
+    compare.add_argument("--course", choices=COURSE_NAMES, default="paper",
+                         help="harsh (alias paper, the default), identified or flat")
     compare.set_defaults(handler=_lazy("study_compare"))
 
     ablate = sub.add_parser(

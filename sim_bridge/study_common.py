@@ -20,20 +20,34 @@ if TYPE_CHECKING:
 
 PAPER_EXPERIMENTS = (1, 2, 3)
 CONTROLLER_ORDER = ("fai-hsmc", "ahsmc", "hsmc", "pid")
+PRESET_SEPARATOR = "/"
+"""``--controllers fai-hsmc/fractional``: a controller with one of its presets, beside the
+controller itself (its gains file or default)."""
 
 
 class StudyUsageError(ValueError):
     """Bad arguments of a desk study (one line, exit status 2)."""
 
 
+def entry_controller(entry: str) -> str:
+    """The controller of a ``--controllers`` entry (``fai-hsmc/fractional`` -> ``fai-hsmc``)."""
+    return entry.split(PRESET_SEPARATOR, 1)[0]
+
+
 def check_controllers(names: Sequence[str]) -> list[str]:
-    """``names`` without repeats, each a known controller, else :class:`StudyUsageError`."""
-    from onboard.control.registry import CONTROLLER_NAMES
+    """``names`` without repeats, each a known controller (or ``controller/preset`` with a
+    preset of it), else :class:`StudyUsageError`."""
+    from onboard.control.registry import CONTROLLER_NAMES, preset_names
 
     for name in names:
-        if name not in CONTROLLER_NAMES:
+        controller = entry_controller(name)
+        if controller not in CONTROLLER_NAMES:
             raise StudyUsageError(
                 f"unknown controller {name!r}: choose from {', '.join(CONTROLLER_NAMES)}")
+        preset = name[len(controller) + 1:]
+        if PRESET_SEPARATOR in name and preset not in preset_names(controller):
+            raise StudyUsageError(f"unknown preset {preset!r} of {controller}: choose from "
+                                  f"{', '.join(preset_names(controller))}")
     return list(dict.fromkeys(names))
 
 
@@ -44,12 +58,15 @@ def check_workers(workers: int | None) -> int | None:
 
 
 def controller_gains(names: Sequence[str], gains_dir: str | None) -> dict[str, Gains]:
-    """Gains per controller: ``gains_dir/<name>.toml`` when it exists, else the default."""
-    from sim_bridge.desk_grid import gains_from_dir
+    """Gains per controller: ``gains_dir/<name>.toml`` when it exists, else the default; an
+    entry ``controller/preset`` gets that preset."""
+    from sim_bridge.desk_grid import Gains, gains_from_dir
 
     if gains_dir is not None and not os.path.isdir(gains_dir):
         raise StudyUsageError(f"--gains-dir {gains_dir}: no such directory")
-    return {name: gains_from_dir(name, gains_dir) for name in names}
+    return {name: (Gains(name.split(PRESET_SEPARATOR, 1)[1], (), f"preset {name}")
+                   if PRESET_SEPARATOR in name else gains_from_dir(name, gains_dir))
+            for name in names}
 
 
 def add_common(parser: argparse.ArgumentParser, *, experiments: bool = True,
@@ -61,7 +78,8 @@ def add_common(parser: argparse.ArgumentParser, *, experiments: bool = True,
                             help="the paper's experiments to run (default 1 2 3)")
     if controllers:
         parser.add_argument("--controllers", nargs="+", default=list(CONTROLLER_ORDER),
-                            metavar="NAME", help="controllers (default: all four)")
+                            metavar="NAME", help="controllers (default: all four); "
+                        "CONTROLLER/PRESET adds a preset, e.g. fai-hsmc/fractional")
     if gains_dir:
         parser.add_argument("--gains-dir", metavar="DIR",
                             help="use DIR/<controller>.toml gains files where present")

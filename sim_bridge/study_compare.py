@@ -17,10 +17,12 @@ from typing import Any
 from sim_bridge.desk import DeskSetup, desk_experiment
 from sim_bridge.desk_grid import Gains, GridJob, GridResult, run_grid, stderr_progress
 from sim_bridge.study_common import (
+    PRESET_SEPARATOR,
     check_controllers,
     check_workers,
     controller_gains,
     dump_json,
+    entry_controller,
 )
 
 PAPER_TABLE = {1: 2, 2: 3, 3: 4}  # experiment -> the paper's table number
@@ -35,11 +37,11 @@ class CompareRun:
 
 
 def compare_jobs(experiments: Sequence[int], gains: Mapping[str, Gains], *,
-                 keep_traces: bool = False) -> list[GridJob]:
+                 keep_traces: bool = False, course: str = "paper") -> list[GridJob]:
     """One job per (experiment, controller), the controllers in ``gains`` order."""
-    return [GridJob(name, DeskSetup(experiment=exp, course="paper", rate_hz=500.0,
-                                    sensors="ideal"),
-                    preset=g.preset, settings=g.settings, label=g.source,
+    return [GridJob(entry_controller(name), DeskSetup(experiment=exp, course=course,
+                                                      rate_hz=500.0, sensors="ideal"),
+                    preset=g.preset, settings=g.settings, label=f"{name}|{g.source}",
                     keep_trace=keep_traces)
             for exp in experiments for name, g in gains.items()]
 
@@ -47,12 +49,13 @@ def compare_jobs(experiments: Sequence[int], gains: Mapping[str, Gains], *,
 def run_compare(experiments: Sequence[int], controllers: Sequence[str], *,
                 gains_dir: str | None = None, workers: int | None = None,
                 keep_traces: bool = False, quiet: bool = True,
-                gains: Mapping[str, Gains] | None = None) -> CompareRun:
-    """Run the grid; ``keep_traces`` keeps the time series for figures. ``gains`` (per
-    controller) replaces reading ``gains_dir``."""
+                gains: Mapping[str, Gains] | None = None, course: str = "paper") -> CompareRun:
+    """Run the grid on ``course``; ``keep_traces`` keeps the time series for figures. ``gains``
+    (per controller) replaces reading ``gains_dir``."""
     if gains is None:
         gains = controller_gains(check_controllers(controllers), gains_dir)
-    jobs = compare_jobs(list(dict.fromkeys(experiments)), gains, keep_traces=keep_traces)
+    jobs = compare_jobs(list(dict.fromkeys(experiments)), gains, keep_traces=keep_traces,
+                        course=course)
     progress = None if quiet else stderr_progress("compare")
     return CompareRun(run_grid(jobs, check_workers(workers), progress), dict(gains))
 
@@ -62,7 +65,7 @@ def reports(run: CompareRun) -> list[dict[str, Any]]:
     out = []
     for r in run.results:
         report = {k: v for k, v in r.report.items() if k != "label"}
-        report["gains"] = r.job.label
+        report["controller"], report["gains"] = r.job.label.split("|", 1)
         out.append(report)
     return out
 
@@ -76,7 +79,8 @@ def compare_document(run: CompareRun) -> dict[str, Any]:
     ours = reports(run)
     rows = [{"experiment": r["experiment"], "controller": r["controller"], "ours": r,
              "paper": paper.get((r["experiment"], r["controller"]))} for r in ours]
-    return {"rows": rows, "improvement": improvement(ours, paper)}
+    plain = [r for r in ours if PRESET_SEPARATOR not in r["controller"]]
+    return {"rows": rows, "improvement": improvement(plain, paper)}
 
 
 def experiment_title(experiment: int) -> str:
@@ -94,7 +98,9 @@ def compare_text(run: CompareRun, document: Mapping[str, Any] | None = None) -> 
     document = document or compare_document(run)
     ours = [row["ours"] for row in document["rows"]]
     parts = ["gains: " + ", ".join(f"{name} {g.source}" for name, g in run.gains.items()),
-             "desk: ideal sensing, paper course, 500 Hz; indicators on the true motion"]
+             f"desk: ideal sensing, {run.results[0].job.setup.course if run.results else 'paper'}"
+             " course, 500 Hz; "
+             "indicators on the true motion"]
     for exp in dict.fromkeys(r["experiment"] for r in ours):
         table = format_table([r for r in ours if r["experiment"] == exp], paper=paper_results())
         parts.append(f"Table {PAPER_TABLE[exp]} analogue, {experiment_title(exp)}\n{table}")
@@ -117,7 +123,7 @@ def write_compare_figures(run: CompareRun, out_dir: str | Path,
         arrivals = mine[0].report.get("feature_reached_s", {}) or {}
         reached = [t for t in arrivals.values() if t is not None]
         title = f"Desk, {experiment_title(exp)}"
-        traces = {r.job.controller: r.trace for r in mine if r.trace is not None}
+        traces = {r.job.label.split("|", 1)[0]: r.trace for r in mine if r.trace is not None}
         paths.append(plot_traces(traces, Path(out_dir) / f"{prefix}-exp{exp}.png", title=title,
                                  features_s=reached))
     return paths
@@ -126,7 +132,8 @@ def write_compare_figures(run: CompareRun, out_dir: str | Path,
 def main(args: argparse.Namespace) -> int:
     """``spherepilot-sim compare`` (parser in :mod:`sim_bridge.study_cli`)."""
     run = run_compare(args.exp, args.controllers, gains_dir=args.gains_dir,  # progress: stderr
-                      workers=args.workers, keep_traces=bool(args.out), quiet=False)
+                      workers=args.workers, keep_traces=bool(args.out), quiet=False,
+                      course=args.course)
     document = compare_document(run)
     paths = write_compare_figures(run, args.out) if args.out else []
     if args.json:

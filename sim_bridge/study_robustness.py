@@ -32,11 +32,13 @@ from sim_bridge.desk_grid import Gains, GridJob, GridResult, run_grid, stderr_pr
 from sim_bridge.estimation_error import ERRORS, SENSORS
 from sim_bridge.robustness_sampling import Sample, Spread, draw_samples
 from sim_bridge.study_common import (
+    PRESET_SEPARATOR,
     StudyUsageError,
     check_controllers,
     check_workers,
     controller_gains,
     dump_json,
+    entry_controller,
 )
 
 DEFAULT_FAMILIES = ("plant", "noise")
@@ -58,8 +60,9 @@ def robustness_jobs(families: Sequence[str], speeds: Sequence[float],
                                         height_scale=s.height_scale)
                     if family in ("noise", "combined"):
                         setup = replace(setup, sensors="noisy", seed=s.sensor_seed)
-                    jobs.append(GridJob(name, setup, preset=g.preset, settings=g.settings,
-                                        label=f"{family}:{s.index}"))
+                    jobs.append(GridJob(entry_controller(name), setup, preset=g.preset,
+                                        settings=g.settings,
+                                        label=f"{family}:{s.index}:{name}"))
     return jobs
 
 
@@ -102,7 +105,8 @@ def cells(results: Sequence[GridResult]) -> list[dict[str, Any]]:
     """Per (family, controller, speed): rates and metric summaries."""
     groups: dict[tuple[str, str, float], list[dict[str, Any]]] = {}
     for r in results:
-        group = (r.job.label.split(":")[0], r.job.controller, float(r.job.setup.speed_m_s or 0))
+        family, _, entry = r.job.label.split(":", 2)
+        group = (family, entry or r.job.controller, float(r.job.setup.speed_m_s or 0))
         groups.setdefault(group, []).append(_outcome(r))
     out = []
     for (family, controller, speed), runs in groups.items():
@@ -130,7 +134,7 @@ def advantage(cell_rows: Sequence[Mapping[str, Any]], fai: str = "fai-hsmc") -> 
     rows = []
     for (family, controller, speed), base in index.items():
         mine = index.get((family, fai, speed))
-        if controller == fai or mine is None:
+        if controller == fai or PRESET_SEPARATOR in controller or mine is None:
             continue
         row: dict[str, Any] = {"family": family, "speed_mps": speed, "baseline": controller}
         for key, _label in METRICS:

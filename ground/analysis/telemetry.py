@@ -51,7 +51,8 @@ __all__ = ["COURSE_FEATURES", "PAPER_FEATURES", "Start", "TelemetryError", "Tele
 AUTO_MODE = 10  # Rover's AUTO custom_mode
 PAPER_FEATURES: Mapping[str, float] = MappingProxyType({"D1": 45.0, "D2": 47.0, "D3": 52.0})
 COURSE_FEATURES: Mapping[str, Mapping[str, float]] = MappingProxyType(
-    {"paper": PAPER_FEATURES, "flat": MappingProxyType({})})
+    {"paper": PAPER_FEATURES, "harsh": PAPER_FEATURES, "identified": PAPER_FEATURES,
+     "flat": MappingProxyType({})})
 START_SPEED_FRACTION = 0.5
 HEARTBEAT_SLACK_S = 1.0
 """How long after the first AUTO heartbeat's date the speed jump may still show up."""

@@ -20,7 +20,7 @@ from ground.errors import GcsError, InputError
 from ground.link import Link, LinkOptions
 
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8080
-COURSES = ("paper", "flat")
+COURSES = ("paper", "harsh", "identified", "flat")
 INSTALL_HINT = ("the browser view needs the 'web' extra: pip install 'spherepilot[web]' "
                 "(starlette and uvicorn)")
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .course import FAR_M, Course
+from .course import FAR_M, Course, Surface
 from .params import ContactMaterial, PlantParams
 
 Contact = tuple[float, float, float, float, float, float, float, int]
@@ -33,11 +33,11 @@ CELL_M = 0.05
 """Broad-phase cell width."""
 
 
-def _material(params: PlantParams, name: str) -> tuple[float, float, float, float]:
-    m: ContactMaterial = params.foam if name == "foam" else params.hard_floor
-    damping = m.damping_n_s_m if params.contact_damping else 0.0
+def _material(params: PlantParams, surface: Surface) -> tuple[float, float, float, float]:
+    m: ContactMaterial = params.foam if surface.material == "foam" else params.hard_floor
+    damping = m.damping_n_s_m * surface.damping_scale if params.contact_damping else 0.0
     delta = m.rolling_resistance_m if params.rolling_resistance else 0.0
-    return (m.stiffness_n_m, damping, m.friction_mu, delta)
+    return (m.stiffness_n_m * surface.stiffness_scale, damping, m.friction_mu, delta)
 
 
 class Terrain:
@@ -50,7 +50,7 @@ class Terrain:
         faces: list[tuple[_Face, float, float]] = []  # (face, xmin, xmax) with margin R
         verts: list[tuple[_Vertex, float, float]] = []
         for surface in course.surfaces:
-            mat = _material(params, surface.material)
+            mat = _material(params, surface)
             pts = surface.points
             dirs: list[tuple[float, float]] = []
             for (xa, za), (xb, zb) in zip(pts, pts[1:], strict=False):

@@ -17,6 +17,23 @@ Material = Literal["hard", "foam"]
 FAR_M = 1.0e6
 """Half-length of the floor polyline: effectively unbounded."""
 
+COURSE_NAMES = ("paper", "harsh", "identified", "flat")
+"""Names :meth:`Course.named` knows: "harsh" (the assumed heights of docs/paper.md section 7),
+"identified" (fitted to the paper's stage-2 figures, docs/fractional.md section 5), "paper" (an
+alias of "harsh", the default) and "flat"."""
+
+IDENTIFIED_COURSE: dict[str, float] = {
+    "ramp_height_m": 0.00271,
+    "d3_height_m": 0.00333,
+    "d1_top_length_m": 0.201,
+    "sponge_thickness_m": 0.00457,
+    "foam_stiffness_scale": 0.821,
+    "foam_damping_scale": 0.911,
+}
+"""Keywords of :meth:`Course.paper` fitted by ``python -m sim_bridge.study_course_id`` to the
+paper's stage-2 figures (docs/course-identified.json: uncertainties and residuals; only the
+heights are identified, the D1 top and the foam law hardly move the figures)."""
+
 
 @dataclass(frozen=True, slots=True)
 class Feature:
@@ -33,6 +50,9 @@ class Surface:
 
     material: Material
     points: tuple[tuple[float, float], ...]
+    stiffness_scale: float = 1.0
+    """Contact stiffness and damping of this surface: the plant's material's times these."""
+    damping_scale: float = 1.0
 
 
 class Course:
@@ -52,12 +72,15 @@ class Course:
 
     @classmethod
     def named(cls, name: str, height_scale: float = 1.0) -> Course:
-        """The course called ``name``: "paper" (D1-D3, docs/paper.md section 7) or "flat"."""
-        if name == "paper":
-            return cls.paper(height_scale=height_scale)
+        """The course called ``name`` (one of :data:`COURSE_NAMES`): "harsh" or its alias "paper"
+        (D1-D3 at the heights assumed in docs/paper.md section 7), "identified" or "flat"."""
+        if name in ("paper", "harsh"):
+            return cls.paper(height_scale=height_scale, name=name)
+        if name == "identified":
+            return cls.paper(height_scale=height_scale, name=name, **IDENTIFIED_COURSE)
         if name == "flat":
             return cls.flat()
-        raise ValueError(f"unknown course {name!r}: choose 'paper' or 'flat'")
+        raise ValueError(f"unknown course {name!r}: choose from {', '.join(COURSE_NAMES)}")
 
     @classmethod
     def flat(cls) -> Course:
@@ -74,19 +97,26 @@ class Course:
         ramp_angle_deg: float = 15.0,
         d1_top_length_m: float = 0.20,
         sponge_thickness_m: float = 0.030,
+        d3_height_m: float | None = None,
+        foam_stiffness_scale: float = 1.0,
+        foam_damping_scale: float = 1.0,
+        name: str = "paper",
     ) -> Course:
         """The paper's field (Fig. 4): D1 ramp at 45 m, D2 sponge 47-49 m, D3 wedge at 52 m.
 
         D1: 15 deg up to ``ramp_height_m``, a flat top of ``d1_top_length_m`` (assumed), 15 deg
         down. D2: a foam block ``sponge_thickness_m`` thick with vertical entry/exit edges lying on
-        the hard floor (the floor stays underneath, so deep sinkage bottoms out). D3: 15 deg wedge
-        up to ``ramp_height_m``, then a vertical drop. All heights are multiplied by
-        ``height_scale`` (robustness studies).
+        the hard floor (the floor stays underneath, so deep sinkage bottoms out), its stiffness
+        and damping the plant's foam's times ``foam_stiffness_scale`` / ``foam_damping_scale``.
+        D3: 15 deg wedge up to ``d3_height_m`` (None: ``ramp_height_m``), then a vertical drop.
+        All heights are multiplied by ``height_scale`` (robustness studies).
         """
         if height_scale <= 0.0:
             raise ValueError(f"height_scale must be > 0, got {height_scale}")
         h = ramp_height_m * height_scale
-        run = h / math.tan(math.radians(ramp_angle_deg))
+        h3 = (ramp_height_m if d3_height_m is None else d3_height_m) * height_scale
+        slope = math.tan(math.radians(ramp_angle_deg))
+        run, run3 = h / slope, h3 / slope
         hs = sponge_thickness_m * height_scale
         d1 = 45.0
         d1_end = d1 + 2.0 * run + d1_top_length_m
@@ -100,18 +130,19 @@ class Course:
                 (d1 + run + d1_top_length_m, h),
                 (d1_end, 0.0),
                 (d3, 0.0),
-                (d3 + run, h),
-                (d3 + run, 0.0),
+                (d3 + run3, h3),
+                (d3 + run3, 0.0),
                 (FAR_M, 0.0),
             ),
         )
-        sponge = Surface("foam", ((47.0, 0.0), (47.0, hs), (49.0, hs), (49.0, 0.0)))
+        sponge = Surface("foam", ((47.0, 0.0), (47.0, hs), (49.0, hs), (49.0, 0.0)),
+                         foam_stiffness_scale, foam_damping_scale)
         features = (
             Feature("D1", d1, d1_end),
             Feature("D2", 47.0, 49.0),
-            Feature("D3", d3, d3 + run),
+            Feature("D3", d3, d3 + run3),
         )
-        name = "paper" if height_scale == 1.0 else f"paper(x{height_scale:g})"
+        name = name if height_scale == 1.0 else f"{name}(x{height_scale:g})"
         return cls(name, (floor, sponge), features)
 
     def feature(self, name: str) -> Feature:

@@ -90,3 +90,33 @@ def test_depth_is_continuous_from_face_to_corner() -> None:
     # then: no jump as the contact moves from the corner to the top face
     assert max(abs(a - b) for a, b in zip(depths, depths[1:], strict=False)) < 1e-4
     assert depths[-1] == pytest.approx(0.005)
+
+
+def test_named_courses_harsh_is_paper_and_identified_is_the_fit() -> None:
+    import json
+    from pathlib import Path
+
+    from sim_bridge.plant.course import COURSE_NAMES, IDENTIFIED_COURSE
+
+    assert set(COURSE_NAMES) == {"paper", "harsh", "identified", "flat"}
+    harsh, paper = Course.named("harsh"), Course.named("paper")
+    assert harsh.surfaces == paper.surfaces and harsh.features == paper.features
+    ident = Course.named("identified")
+    d3 = ident.feature("D3")
+    assert ident.height_m(d3.end_x_m - 1e-9) == pytest.approx(IDENTIFIED_COURSE["d3_height_m"])
+    assert ident.height_m(48.0) == pytest.approx(IDENTIFIED_COURSE["sponge_thickness_m"])
+    fitted = json.loads(Path("docs/course-identified.json").read_text())["parameters"]
+    for name, value in IDENTIFIED_COURSE.items():
+        assert value == pytest.approx(fitted[name]["value"], rel=5e-3), name
+    with pytest.raises(ValueError, match="identified"):
+        Course.named("moon")
+
+
+def test_foam_scales_reach_the_contact_law() -> None:
+    params = PlantParams()
+    plain = _terrain(Course.paper()).contacts(48.0, 0.03 + R - 0.002)
+    scaled = Terrain(Course.paper(foam_stiffness_scale=2.0, foam_damping_scale=0.5),
+                     params).contacts(48.0, 0.03 + R - 0.002)
+    assert scaled[0][3] == pytest.approx(2.0 * plain[0][3])
+    assert scaled[0][4] == pytest.approx(0.5 * plain[0][4])
+
