@@ -77,11 +77,13 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     gains_dir = str(out.gains_dir) if out.gains_dir.is_dir() else None
     controllers = ("fai-hsmc", "ahsmc", "hsmc", "pid")
     gains = controller_gains(controllers, gains_dir)  # read once: the same for every study
+    studied = ("fai-hsmc", "fai-hsmc/fractional", "ahsmc", "hsmc", "pid")
+    study_gains = controller_gains(studied, gains_dir)  # the fractional preset beside alpha 1
     fractional = out.gains_dir / FRACTIONAL_FILE
     tuning = tuning_document(gains, workers or 1, gains_file(str(fractional), "fai-hsmc")
                              if fractional.is_file() else None)
     _stage("tuning costs", started)
-    cmp_run = compare.run_compare(size.experiments, controllers, gains=gains,
+    cmp_run = compare.run_compare(size.experiments, studied, gains=study_gains,
                                   workers=workers, keep_traces=True, quiet=False)
     cmp_doc = compare.compare_document(cmp_run)
     figures = compare.write_compare_figures(cmp_run, out.figures)
@@ -91,19 +93,25 @@ def run_all(size: Size, out: Outputs, workers: int | None) -> dict[str, Any]:
     from sim_bridge.results_fractional import fractional_document
 
     fractional_doc = fractional_document(cmp_run.results, size.experiments, out.figures,
-                                         workers or 1, size.fractional_operators,
-                                         size.plant_seeds, size.speeds_m_s)
+                                         workers or 1, size.fractional_operators)
     fractional_doc["band"] = band_document(cmp_run.results)
     figures.append(Path(fractional_doc["figure"]))
     _stage("fractional", started)
+    from sim_bridge.results_course import compared_gains, courses_document
+    from sim_bridge.results_excursion import excursion_document
+
+    labelled = compared_gains(study_gains)
+    fractional_doc["courses"] = courses_document(labelled, size.experiments, workers or 1)
+    fractional_doc["excursion"] = excursion_document(labelled, size.experiments)
+    _stage("courses and excursion", started)
     variants = ablate.select_variants(size.variants)
     abl = ablate.run_ablation(size.experiments, variants, workers=workers, keep_traces=True,
                               quiet=False)
     abl_doc = ablate.ablation_document(abl, variants)
     figures += ablate.write_ablation_figures(abl, out.figures)
     _stage("ablate", started)
-    rob = {family: run_robustness(controllers, size.speeds_m_s, seeds, families=(family,),
-                                  gains=gains, workers=workers, quiet=False)
+    rob = {family: run_robustness(studied, size.speeds_m_s, seeds, families=(family,),
+                                  gains=study_gains, workers=workers, quiet=False)
            for family, seeds in size.family_seeds()}
     cells = [c for doc in rob.values() for c in doc["cells"]]
     figures.append(plot_speed_sweep(cells, out.figures / "robustness-speed.png"))

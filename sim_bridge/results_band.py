@@ -30,11 +30,13 @@ def band_document(results: Sequence[GridResult]) -> dict[str, Any]:
             continue
         exp = desk_experiment(res.job.setup)
         t = np.asarray(res.trace.t_s)
-        published = paper.get((res.job.setup.experiment, res.job.controller))
+        entry = res.job.label.split("|", 1)[0] or res.job.controller  # fai-hsmc/fractional
+        published = (paper.get((res.job.setup.experiment, res.job.controller))
+                     if entry == res.job.controller else None)
         for smooth in (False, True):
             e_x = tracking_errors(res.trace, smooth=smooth)[0]
             grid = [[_t_r(t, e_x, b, h, exp.stage1_end_s) for h in HOLDS_S] for b in BANDS_M]
-            rows.append({"controller": res.job.controller,
+            rows.append({"controller": entry,
                          "experiment": res.job.setup.experiment, "smooth": smooth,
                          "t_r_s": grid, "paper_t_r_s":
                          None if published is None else published["stage1"]["t_r_s"]})

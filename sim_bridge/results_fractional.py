@@ -36,10 +36,11 @@ def fractional_document(compare_results: Sequence[GridResult], experiments: Sequ
     """Run section 5: the preset on ``experiments`` beside the compare runs, the closed-loop
     check (``operators``, default all), the response tables and the figure, and (with
     ``plant_seeds``) the preset in the robustness study's plant family at ``speeds_m_s``."""
-    jobs = [GridJob("fai-hsmc", DeskSetup(experiment=e, course="paper", sensors="ideal"),
-                    preset=PRESET, label=f"fai-hsmc {PRESET}") for e in experiments]
-    versus = [_row(f"fai-hsmc {PRESET}", r) for r in run_grid(jobs, workers, None)]
-    versus += [_row(f"{r.job.controller} {r.job.label}", r) for r in compare_results]
+    versus = [_row(_compare_label(r), r) for r in compare_results]
+    if not any(r["label"].endswith(PRESET) for r in versus):
+        jobs = [GridJob("fai-hsmc", DeskSetup(experiment=e, course="paper", sensors="ideal"),
+                        preset=PRESET, label=f"fai-hsmc {PRESET}") for e in experiments]
+        versus += [_row(f"fai-hsmc {PRESET}", r) for r in run_grid(jobs, workers, None)]
     robustness = None
     if plant_seeds > 0 and speeds_m_s:
         from sim_bridge.desk_grid import Gains
@@ -53,6 +54,15 @@ def fractional_document(compare_results: Sequence[GridResult], experiments: Sequ
             "check": sf.run_check(experiments, workers=workers,
                                   operators=operators or sf.CHECK_OPERATORS),
             "versus": versus, "figure": str(sf.plot_responses(figures_dir / FIGURE))}
+
+
+def _compare_label(r: GridResult) -> str:
+    """``controller gains`` of a compare run (its job label is ``entry|source``); the
+    ``fai-hsmc/fractional`` entry reads ``fai-hsmc fractional``."""
+    entry, source = r.job.label.split("|", 1)
+    if entry.endswith(f"/{PRESET}"):
+        return f"fai-hsmc {PRESET}"
+    return f"{entry} {source}"
 
 
 def _f(value: float | None, digits: int = 2) -> str:
@@ -127,7 +137,16 @@ def fractional_markdown(doc: Mapping[str, Any], md_dir: Path) -> str:
         + "\n\n```text\n" + versus_table(doc["versus"]) + "\n```",
         *_robustness_section(doc),
         *_band_section(doc),
+        *_course_sections(doc),
     ])
+
+
+def _course_sections(doc: Mapping[str, Any]) -> list[str]:
+    from sim_bridge.results_course import courses_markdown
+    from sim_bridge.results_excursion import excursion_markdown
+
+    return ((courses_markdown(doc["courses"]) if "courses" in doc else [])
+            + (excursion_markdown(doc["excursion"]) if "excursion" in doc else []))
 
 
 def _robustness_section(doc: Mapping[str, Any]) -> list[str]:
