@@ -64,9 +64,12 @@ def controller_gains(names: Sequence[str], gains_dir: str | None) -> dict[str, G
 
     if gains_dir is not None and not os.path.isdir(gains_dir):
         raise StudyUsageError(f"--gains-dir {gains_dir}: no such directory")
-    return {name: (Gains(name.split(PRESET_SEPARATOR, 1)[1], (), f"preset {name}")
-                   if PRESET_SEPARATOR in name else gains_from_dir(name, gains_dir))
-            for name in names}
+    out = {}
+    for name in names:
+        preset = name.split(PRESET_SEPARATOR, 1)[1] if PRESET_SEPARATOR in name else None
+        out[name] = (gains_from_dir(name, gains_dir) if preset is None
+                     else Gains(preset, (), f"preset {preset}"))
+    return out
 
 
 def add_common(parser: argparse.ArgumentParser, *, experiments: bool = True,

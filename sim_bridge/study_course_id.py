@@ -44,12 +44,14 @@ from sim_bridge.desk import DeskSetup
 from sim_bridge.desk_grid import GridJob, run_grid
 from sim_bridge.plant.course import Course
 
-PAPER_CONTROLLERS: tuple[tuple[str, str, str], ...] = (
+PaperController = tuple[str, str, str]
+PAPER_CONTROLLERS: tuple[PaperController, ...] = (
     ("F-AIHSMC", "fai-hsmc", "paper-alpha1"),
     ("AHSMC", "ahsmc", "default"),
     ("HSMC", "hsmc", "default"),
 )
 """(paper name, our controller, preset): the paper's gains where it gives them."""
+FITTED_CONTROLLERS = tuple(name for name, _, _ in PAPER_CONTROLLERS)
 EXPERIMENTS = (1, 2, 3)
 DISTURBANCES = ("D1", "D2", "D3")
 T_CAP_S = 3.0
@@ -103,7 +105,7 @@ def paper_targets() -> dict[tuple[int, str], dict[str, Any]]:
 
 
 def stage2_reports(values: Mapping[str, float],
-                   controllers: Sequence[str] = tuple(c[0] for c in PAPER_CONTROLLERS),
+                   controllers: Sequence[str] = FITTED_CONTROLLERS,
                    ) -> dict[tuple[int, str], dict[str, Any]]:
     """Our stage-2 indicators per (experiment, paper controller) on the course ``values``."""
     course = course_of(values)
@@ -136,12 +138,12 @@ def residuals(ours: Mapping[tuple[int, str], Any],
     return out
 
 
-def _values(coordinates: Sequence[float]) -> dict[str, float]:
+def _values(coordinates: Sequence[float] | np.ndarray) -> dict[str, float]:
     return {p.name: p.to_value(float(c)) for p, c in zip(PARAMETERS, coordinates, strict=True)}
 
 
 def identify(starts: Sequence[Mapping[str, float]], max_nfev: int,
-             controllers: Sequence[str] = tuple(c[0] for c in PAPER_CONTROLLERS),
+             controllers: Sequence[str] = FITTED_CONTROLLERS,
              log: Any = None) -> dict[str, Any]:
     """Least squares from each start over the stage 2 of the paper's ``controllers``; the best
     fit with its uncertainty and residuals."""
@@ -217,8 +219,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default="docs/course-identified.json")
     parser.add_argument("--max-nfev", type=int, default=8,
                         help="least-squares iterations per start (each costs 1 + 6 runs of 9)")
-    parser.add_argument("--controllers", nargs="+", default=[c[0] for c in PAPER_CONTROLLERS],
-                        choices=[c[0] for c in PAPER_CONTROLLERS])
+    parser.add_argument("--controllers", nargs="+", default=list(FITTED_CONTROLLERS),
+                        choices=FITTED_CONTROLLERS)
     parser.add_argument("--starts", nargs="+", default=["harsh", "gentle"],
                         choices=["harsh", "gentle"])
     args = parser.parse_args(argv)

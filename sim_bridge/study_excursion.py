@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 from onboard.control.base import Controller, Diagnostics, clamp
 from onboard.model import BYQ_GS
@@ -88,7 +88,8 @@ class ShapedController:
             self._seen = raw
         else:
             gain = dt_s / (self.knob.value + dt_s)
-            self._seen = tuple(s + gain * (r - s) for s, r in zip(self._seen, raw, strict=True))
+            x, xd, phi, phid = (s + gain * (r - s) for s, r in zip(self._seen, raw, strict=True))
+            self._seen = (x, xd, phi, phid)
         return PlanarState(*self._seen)
 
     def _torque(self, tau_nm: float, phi_rad: float) -> float:
@@ -127,7 +128,7 @@ def run_excursion(gains: Mapping[str, Any], experiments: Sequence[int] = (1, 2, 
             for exp in experiments:
                 inner = make_controller(controller, preset=g.preset, settings=dict(g.settings))
                 run = run_experiment(ShapedController(inner, knob), DeskSetup(experiment=exp))
-                stage1 = run.report["stage1"]
+                stage1 = cast(dict[str, Any], run.report["stage1"])
                 per_exp[exp] = {key: (None if run.lost else stage1[key])
                                 for key, _, _ in INDICATORS}
             rows.append({"knob": knob.name, "value": knob.value, "label": knob.label(),

@@ -105,8 +105,9 @@ def cells(results: Sequence[GridResult]) -> list[dict[str, Any]]:
     """Per (family, controller, speed): rates and metric summaries."""
     groups: dict[tuple[str, str, float], list[dict[str, Any]]] = {}
     for r in results:
-        family, _, entry = r.job.label.split(":", 2)
-        group = (family, entry or r.job.controller, float(r.job.setup.speed_m_s or 0))
+        parts = r.job.label.split(":", 2)  # family:sample[:entry]
+        entry = parts[2] if len(parts) > 2 else r.job.controller
+        group = (parts[0], entry, float(r.job.setup.speed_m_s or 0))
         groups.setdefault(group, []).append(_outcome(r))
     out = []
     for (family, controller, speed), runs in groups.items():
