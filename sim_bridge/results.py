@@ -6,9 +6,10 @@ desk, and a plain account of where the simulation agrees with the paper.
     python -m sim_bridge.results --render-only   # rewrite the text from docs/results.json
 
 Uses ``docs/gains/<controller>.toml`` when present (as written by ``spherepilot-sim tune``).
-Default size: compare 3 experiments x 4 controllers, 17 ablation variants x 3 experiments,
-robustness 10 samples (plant family), 4 (noise family) and 6 (combined: both at once) x 4
-controllers x 6 speeds.
+Default size: compare 3 experiments x 4 controllers and fai-hsmc/fractional, 18 ablation
+variants x 3 experiments, robustness 10 samples (plant family), 4 (noise family) and 6
+(combined: both at once) x the same 5 entries x 6 speeds; section 5's courses (5c) and
+pendulum-excursion sensitivity (5d).
 """
 
 from __future__ import annotations

@@ -40,7 +40,10 @@ WHY = """\
   estimates (docs/paper.md sections 6-7): at these speeds the sphere leaves the ground over the
   ramps, and the assumed ramp height decides how hard it lands. The paper averaged repeated
   runs and smoothed them (Savitzky-Golay) before computing its indicators; the desk runs once,
-  unsmoothed, on the true state. Stage 2 (the disturbance response) depends most on these.
+  unsmoothed, on the true state. Stage 2 (the disturbance response) depends most on these:
+  fitted to the paper's stage-2 figures the features are a few millimetres high, not 30 mm
+  (section 5c, the `identified` course). The stage-1 pendulum swing is the other gap: a lean
+  or torque limit, or a gentler speed reference, brings it to the paper's (section 5d).
 - **Convergence is our definition** (|e_x| within the band, held); the paper gives none, so a
   steady offset just outside the band reads as "not converged".
 """
@@ -77,9 +80,11 @@ number in the text comes from the runs; do not edit by hand. This version took
 
 **Setup.** In-process desk (`sim_bridge/desk.py`): the simulated robot (planar rigid body,
 compliant contact, the paper's course with D1 ramp at 45 m, D2 sponge 47-49 m and D3 wedge at
-52 m) and the controller at 500 Hz, ideal sensing unless stated, indicators on the true motion,
-one run per cell. Convergence: |e_x| <= 0.05 m entered and held for 1 s. Gains: {gains}.
-Size: compare {len(size.experiments)} experiments x 4 controllers; ablation
+52 m, at the assumed heights: `--course harsh`, alias `paper`; the `identified` course is
+section 5c) and the controller at 500 Hz, ideal sensing unless stated, indicators on the true
+motion, one run per cell. Convergence: |e_x| <= 0.05 m entered and held for 1 s. Gains: {gains}.
+Size: compare {len(size.experiments)} experiments x 4 controllers and `fai-hsmc/fractional` (the
+`fractional` preset, also in the robustness study); ablation
 {len(data['ablate']['rows']) // len(size.experiments)} variants (base included) x
 {len(size.experiments)} experiments; robustness {size.plant_seeds} samples (plant family),
 {size.noise_seeds} (noise family) and {size.combined_seeds} (combined family) per controller at
