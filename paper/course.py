@@ -12,5 +12,9 @@ PAPER_FEATURES: Mapping[str, float] = MappingProxyType({"D1": 45.0, "D2": 47.0, 
 D2_END_X_M = 49.0
 """The sponge D2 lies on 47-49 m."""
 COURSE_FEATURES: Mapping[str, Mapping[str, float]] = MappingProxyType(
-    {"paper": PAPER_FEATURES, "flat": MappingProxyType({})})
-"""The features of each named course (``--course``): the paper's, or none on the flat floor."""
+    {"paper": PAPER_FEATURES, "harsh": PAPER_FEATURES, "identified": PAPER_FEATURES,
+     "flat": MappingProxyType({})})
+"""The features of each named course (``--course``): the paper's three at the same places
+whatever their heights ("harsh", its alias "paper", "identified"), or none on the flat floor."""
+COURSE_NAMES: tuple[str, ...] = tuple(COURSE_FEATURES)
+"""Every course name the programs accept (the plant builds each: sim_bridge.plant.course)."""

@@ -18,9 +18,9 @@ from typing import Any
 from ground.commands.common import PROG, link_options
 from ground.errors import GcsError, InputError
 from ground.mavlink.link import Link, LinkOptions
+from paper.course import COURSE_NAMES
 
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8080
-COURSES = ("paper", "flat")
 INSTALL_HINT = ("the browser view needs the 'web' extra: pip install 'spherepilot[web]' "
                 "(starlette and uvicorn)")
 
@@ -42,7 +42,7 @@ def add_web(sub: Any, subcommand: Any) -> None:
                    "(arm, mode, speed, stop, experiments and profiles logged like `run`), "
                    "Runs (the `logs` catalog); JSON at /api/status and /api/runs.")
     add_web_options(p)
-    p.add_argument("--course", choices=COURSES, default="paper",
+    p.add_argument("--course", choices=COURSE_NAMES, default="paper",
                    help="whose features (D1-D3) the live position plot marks (default paper)")
     add_catalog_option(p)
     p.set_defaults(handler=web_handler)
