@@ -1,18 +1,20 @@
 """The simulator service (``spherepilot-sim serve``): the composition root of the simulator.
 
-Wires a vcan hub CHILD PROCESS and this process's python-can client of it (or, with
-``BridgeConfig.can``, any python-can bus: :mod:`sim_bridge.sim_can`), the
+Wires the vcan hub, inside this process and driven by its loop (:mod:`sim_bridge.vcan.local`:
+a client's frame reaches the simulator in one socket hop; or, with ``BridgeConfig.can``, any
+python-can bus: :mod:`sim_bridge.sim_can`), the
 :class:`~sim_bridge.simulation.Simulation` (plant, course, drives, IMU, RTK, faults), two
 pseudo-terminals and a clock, then publishes the endpoints (docs/interfaces.md)::
 
     {"can": {"interface": "spherepilot_vcan", "channel": "127.0.0.1:PORT"},
      "imu": {"port": "/dev/pts/N", "baud": 921600}, "rtk": {"port": "/dev/pts/M", "baud": 115200},
-     "clock": "lockstep", "rate_hz": 500, "drives": [0, 1], "pid": ..., "hub_pid": ...,
+     "clock": "lockstep", "rate_hz": 500, "drives": [0, 1], "pid": ..., "hub_pid": <pid>,
      "seed": 0, "course": "paper", "speedup": null}
 
-(on a configured bus: its ``{"interface", "channel"[, "bitrate"]}`` and ``"hub_pid": null``).
+(``hub_pid``: the process that runs the hub, this one; on a configured bus: its
+``{"interface", "channel"[, "bitrate"]}`` and ``"hub_pid": null``).
 
-Clocks (one thread, no GIL contention; the hub runs in its own process):
+Clocks (one thread, no GIL contention; the hub is served while the loop waits for frames):
 
 - ``realtime``: one plant step per ``1 / rate_hz`` of wall time divided by ``speedup``
   (deadlines from one anchor: no drift), holding the last torque command; frames received
@@ -57,10 +59,10 @@ from onboard.fileio import write_atomically
 from onboard.log import LogFormatError, LogWriter
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.emulators.pty import PtyPort
-from sim_bridge.hub_process import HubProcess, HubStartError
 from sim_bridge.sim_can import DriveBus, SimCanBus
 from sim_bridge.simulation import TRUTH_COLUMNS, SimConfig, Simulation, StepOutput
-from sim_bridge.vcan import VirtualCanBus
+from sim_bridge.vcan import wire
+from sim_bridge.vcan.local import HubMemberBus
 
 LOG = logging.getLogger(__name__)
 IMU_BAUD = 921_600
@@ -109,8 +111,7 @@ class Bridge:
     def __init__(self, config: BridgeConfig) -> None:
         self.config = config
         self.sim = Simulation(config.sim)
-        self.hub = HubProcess()
-        self.bus: VirtualCanBus | DriveBus | None = None
+        self.bus: HubMemberBus | DriveBus | None = None
         self.imu_port: PtyPort | None = None
         self.rtk_port: PtyPort | None = None
         self.endpoints: dict[str, Any] = {}
@@ -133,16 +134,15 @@ class Bridge:
         c, s = self.config, self.config.sim
         try:
             if c.can is None:
-                channel = self.hub.start()
-                can_endpoint: dict[str, Any] = {"interface": self.hub.interface,
-                                                "channel": channel}
-                self.bus = VirtualCanBus(channel)
+                self.bus = HubMemberBus()
+                can_endpoint: dict[str, Any] = {"interface": wire.INTERFACE_NAME,
+                                                "channel": self.bus.channel}
             else:
                 can_endpoint = c.can.endpoint()
                 self.bus = DriveBus(c.can, sorted(self.sim.drives))
             self.imu_port = PtyPort("imu")
             self.rtk_port = PtyPort("rtk")
-        except (HubStartError, can.CanError, OSError, ValueError, ImportError,
+        except (can.CanError, OSError, ValueError, ImportError,
                 NotImplementedError) as exc:
             where = "" if c.can is None else f" on CAN {c.can.interface} {c.can.channel}"
             hint = ""
@@ -170,7 +170,8 @@ class Bridge:
             "imu": {"port": self.imu_port.path, "baud": IMU_BAUD},
             "rtk": {"port": self.rtk_port.path, "baud": RTK_BAUD},
             "clock": c.clock, "rate_hz": rate, "drives": sorted(self.sim.drives),
-            "pid": os.getpid(), "hub_pid": self.hub.pid, "seed": s.seed, "course": s.course,
+            "pid": os.getpid(), "hub_pid": os.getpid() if c.can is None else None,
+            "seed": s.seed, "course": s.course,
             "speedup": c.speedup,
         }
         if c.endpoints_path is not None:
@@ -189,14 +190,12 @@ class Bridge:
         self._stop = True
 
     def close(self) -> None:
-        """Disconnect, stop the hub child, close the ptys (the endpoints file is kept)."""
+        """Close the bus (the hub's clients lose their connection), close the ptys (the
+        endpoints file is kept)."""
         if self.bus is not None:
             with contextlib.suppress(Exception):
                 self.bus.shutdown()
             self.bus = None
-        status = self.hub.stop()
-        if status is not None:
-            LOG.info("vcan hub stopped (exit status %s)", status)
         for port in (self.imu_port, self.rtk_port):
             if port is not None:
                 port.close()
@@ -386,15 +385,11 @@ class Bridge:
         self.rtk_port.read_input()  # a BD982 ignores what we do not emulate: just drain it
 
     def _send(self, frames: list[Frame]) -> None:
-        """Put ``frames`` on the bus in order with ONE socket write (the period's encoder
-        frames of every drive together): one hub wake-up and one client wake-up per period
-        instead of one per frame, which is what bounds the lockstep speed."""
+        """Put ``frames`` on the bus in order with ONE socket write per client (the period's
+        encoder frames of every drive together): one client wake-up per period instead of
+        one per frame."""
         bus = self.bus
         assert bus is not None
         if frames:
-            msgs = [can.Message(arbitration_id=f.arbitration_id, data=f.data,
-                                is_extended_id=False) for f in frames]
-            if isinstance(bus, DriveBus):
-                bus.send_batch(msgs)
-            else:
-                bus.send_batch(msgs, timeout=1.0)
+            bus.send_batch([can.Message(arbitration_id=f.arbitration_id, data=f.data,
+                                        is_extended_id=False) for f in frames])

@@ -1,7 +1,7 @@
 """Which CAN bus the emulated drives live on, and how the simulator talks on it.
 
-By default ``spherepilot-sim serve`` starts its own loopback hub (``spherepilot_vcan``, see
-:mod:`sim_bridge.hub_process`). A :class:`SimCanBus` puts the drives on any python-can bus
+By default ``spherepilot-sim serve`` runs its own loopback hub (``spherepilot_vcan``) in its
+process (:mod:`sim_bridge.vcan.local`). A :class:`SimCanBus` puts the drives on any python-can bus
 instead: ``socketcan``/``vcan0`` (Linux vcan), ``socketcan``/``can1`` (a USB-CAN adapter on a
 real bus, the robot's computer on the other end), ``spherepilot_vcan`` with the channel of a
 hub started elsewhere, or python-can's in-process ``virtual`` bus. It is given by

@@ -91,6 +91,15 @@ class VirtualCanHub:
         """Listen on 127.0.0.1 and start the hub thread; raise CanInitializationError."""
         if self._thread is not None:
             return self
+        self._listen()
+        self._thread = threading.Thread(target=self._run, name=f"vcan-hub-{self._port}",
+                                        daemon=True)
+        self._thread.start()
+        LOG.info("vcan hub listening on %s", self.channel)
+        return self
+
+    def _listen(self) -> None:
+        """Open the listening socket, the wake-up pair and the selector."""
         self._stopping = False
         lsock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         try:
@@ -111,11 +120,6 @@ class VirtualCanHub:
         self._sel = selectors.DefaultSelector()
         self._sel.register(lsock, selectors.EVENT_READ, _LISTENER)
         self._sel.register(self._wake_r, selectors.EVENT_READ, _WAKE)
-        self._thread = threading.Thread(target=self._run, name=f"vcan-hub-{self._port}",
-                                        daemon=True)
-        self._thread.start()
-        LOG.info("vcan hub listening on %s", self.channel)
-        return self
 
     def stop(self, timeout: float = 5.0) -> None:
         """Stop the thread and close every socket; safe to call more than once."""
@@ -127,6 +131,9 @@ class VirtualCanHub:
             with contextlib.suppress(OSError):
                 self._wake_w.send(b"x")
         thread.join(timeout)
+        self._close_all()
+
+    def _close_all(self) -> None:
         for client in list(self._clients.values()):
             self._close(client, "hub stopped")
         for sock in (self._listener, self._wake_r, self._wake_w):
@@ -175,20 +182,24 @@ class VirtualCanHub:
         assert sel is not None
         try:
             while not self._stopping:
-                for key, mask in sel.select():
-                    data = key.data
-                    if data is _LISTENER:
-                        self._accept()
-                    elif data is _WAKE:
-                        with contextlib.suppress(OSError):
-                            self._wake_r.recv(64)  # type: ignore[union-attr]
-                    else:
-                        if mask & selectors.EVENT_READ and data.alive:
-                            self._on_readable(data)
-                        if mask & selectors.EVENT_WRITE and data.alive:
-                            self._flush(data)
+                self._handle(sel.select())
         except Exception:  # pragma: no cover - a bug; log it rather than die silently
             LOG.exception("vcan hub thread crashed")
+
+    def _handle(self, events: list[tuple[selectors.SelectorKey, int]]) -> None:
+        """Serve what ``select`` reported: new connections, clients' records, their output."""
+        for key, mask in events:
+            data = key.data
+            if data is _LISTENER:
+                self._accept()
+            elif data is _WAKE:
+                with contextlib.suppress(OSError):
+                    self._wake_r.recv(64)  # type: ignore[union-attr]
+            else:
+                if mask & selectors.EVENT_READ and data.alive:
+                    self._on_readable(data)
+                if mask & selectors.EVENT_WRITE and data.alive:
+                    self._flush(data)
 
     def _accept(self) -> None:
         assert self._listener is not None and self._sel is not None
@@ -267,10 +278,13 @@ class VirtualCanHub:
         LOG.debug("vcan client %d (%s, %s) joined", c.client_id, c.name, c.peer)
         return True
 
-    def _broadcast(self, sender: _Client, chunk: bytes, ends: list[int]) -> None:
+    def _broadcast(self, sender: _Client | None, chunk: bytes, ends: list[int]) -> None:
+        """Queue ``chunk`` (records ending at ``ends``) for every member but its sender (None:
+        the hub's own process, :class:`~sim_bridge.vcan.local.HubMemberBus`)."""
         n = len(ends)
         self._frames_in += n
-        sender.frames_in += n
+        if sender is not None:
+            sender.frames_in += n
         for c in self._members:
             if not c.alive:
                 continue

@@ -53,7 +53,7 @@ def test_endpoints_file_matches_the_stdout_line_and_the_schema(
 
 
 @pytest.mark.builtin_hub
-def test_sigterm_stops_cleanly_and_takes_the_hub_child_along(
+def test_sigterm_stops_cleanly_and_takes_the_hub_along(
         serve: Callable[..., Any], tmp_path: Path) -> None:
     path = tmp_path / "ep.json"
     served = serve("--realtime", "--course", "flat", "--endpoints", str(path))
