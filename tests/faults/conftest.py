@@ -40,6 +40,7 @@ onboard = _IC.onboard
 tools = _IC.tools
 child_env = _IC.child_env
 pid_alive = _IC.pid_alive
+stop_process = _IC.stop_process
 
 ARM, SET_MODE, CHANGE_SPEED = 400, 176, 178
 GUIDED, HOLD, AUTO = 15, 4, 10
@@ -261,6 +262,7 @@ class Faults:
     rss_kib = staticmethod(rss_kib)
     child_env = staticmethod(child_env)
     pid_alive = staticmethod(pid_alive)
+    stop_process = staticmethod(stop_process)
     RATE_HZ = RATE_HZ
     GUIDED, HOLD, AUTO = GUIDED, HOLD, AUTO
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import random
+import signal
 import socket
 import subprocess
 import sys
@@ -129,9 +130,7 @@ def test_given_the_ground_station_killed_at_random_then_tlog_and_catalog_stay_co
             killed_at = time.time()
             proc.wait(10)
         finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait(10)
+            faults.stop_process(proc, sig=signal.SIGKILL)
         reader = TlogReader(tlog)
         records = sum(1 for _ in reader)
         count, last_s = count_pymavlink(tlog)

@@ -103,6 +103,22 @@ def serve_command(*args: str) -> list[str]:
     return [sys.executable, "-m", "sim_bridge.cli", "serve", *args]
 
 
+def stop_process(proc: subprocess.Popen[Any], timeout_s: float = 15.0,
+                 sig: int = signal.SIGTERM) -> int:
+    """Stop ``proc`` and reap it: ``sig`` if it still runs, ``timeout_s`` for it to exit, then
+    SIGKILL; its stdout pipe (if any) is closed. Returns its exit status."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    if proc.stdout is not None:
+        proc.stdout.close()
+    return int(proc.returncode)
+
+
 def pid_alive(pid: int) -> bool:
     """True if ``pid`` exists and is not a zombie."""
     try:
@@ -114,17 +130,19 @@ def pid_alive(pid: int) -> bool:
 
 class Tools:
     """Helpers for tests that run the CLI themselves (importlib mode: no conftest import):
-    ``command``, ``env``, ``pid_alive``, ``kernel_can_missing``."""
+    ``command``, ``env``, ``pid_alive``, ``kernel_can_missing``, ``stop_process``."""
 
     env = staticmethod(child_env)
     command = staticmethod(serve_command)
     pid_alive = staticmethod(pid_alive)
+    stop_process = staticmethod(stop_process)
     kernel_can_missing = staticmethod(kernel_can_missing)
 
 
 @pytest.fixture
 def tools() -> type[Tools]:
-    """:class:`Tools`: ``command(*args)``, ``env()``, ``pid_alive(pid)``."""
+    """:class:`Tools`: ``command(*args)``, ``env()``, ``pid_alive(pid)``,
+    ``stop_process(proc)``."""
     return Tools
 
 
@@ -155,8 +173,7 @@ def serve(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Callable[.
         ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
         line = proc.stdout.readline() if ready else b""
         if not line:
-            proc.kill()
-            proc.wait()
+            stop_process(proc, sig=signal.SIGKILL)
             pytest.fail(f"serve did not print its endpoints: {err.read_text()[-2000:]}")
         served = Served(proc, json.loads(line), err)
         started.append(served)
@@ -165,15 +182,7 @@ def serve(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Callable[.
     yield start
     for s in started:
         hub_pid = s.endpoints.get("hub_pid")
-        if s.proc.poll() is None:
-            s.proc.terminate()
-            try:
-                s.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                s.proc.kill()
-                s.proc.wait()
-        if s.proc.stdout is not None:
-            s.proc.stdout.close()
+        stop_process(s.proc, 10.0)
         if isinstance(hub_pid, int) and pid_alive(hub_pid):
             os.kill(hub_pid, signal.SIGKILL)
 
@@ -192,14 +201,7 @@ def vcan_hub() -> Iterator[str]:
             pytest.fail("the vcan hub did not print its channel")
         yield str(json.loads(line)["channel"])
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        if proc.stdout is not None:
-            proc.stdout.close()
+        stop_process(proc, 10.0)
 
 
 # --- the onboard service against a simulator, with a pymavlink GCS ----------------------------
@@ -320,15 +322,9 @@ class Onboard:
         self._closed.set()
         if self._beat_thread is not None:
             self._beat_thread.join(timeout=2.0)
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        status = stop_process(self.proc)
         self.gcs.close()
-        return int(self.proc.returncode)
+        return status
 
 
 @pytest.fixture
@@ -360,13 +356,7 @@ class ClientStack:
 
     def stop(self) -> None:
         """Stop the vehicle, then the simulator (its truth log is complete afterwards)."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        stop_process(self.proc)
         self.served.stop(timeout_s=30.0)
 
 

@@ -83,13 +83,7 @@ def stack(serve: Callable[..., Any], tools: Any, tmp_path: Path) -> Iterator[Cal
 
     yield start
     for s in started:
-        if s.proc.poll() is None:
-            s.proc.terminate()
-            try:
-                s.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                s.proc.kill()
-                s.proc.wait()
+        tools.stop_process(s.proc)
 
 
 def one_line(text: str) -> str:

@@ -69,13 +69,7 @@ def robot_stack(serve: Callable[..., Any], tools: Any, tmp_path: Path, speedup: 
     try:
         yield Robot(port, proc, err, env, tmp_path / "runs.sqlite")
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        tools.stop_process(proc)
 
 
 @pytest.fixture

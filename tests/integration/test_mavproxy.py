@@ -59,8 +59,7 @@ def test_given_mavproxy_then_it_flies_the_vehicle(
             time.sleep(pause_s)
         out, _ = proxy.communicate(timeout=30)
     finally:
-        vehicle.terminate()
-        vehicle.wait(15)
+        tools.stop_process(vehicle)
     assert "Detected vehicle 1:1" in out
     assert re.search(r"Received \d+ parameters", out), out[-2000:]
     assert "DO_SET_MODE: ACCEPTED" in out

@@ -33,7 +33,7 @@ def free_udp_port() -> int:
 
 
 @pytest.fixture
-def processes() -> Iterator[Callable[..., subprocess.Popen[bytes]]]:
+def processes(tools: Any) -> Iterator[Callable[..., subprocess.Popen[bytes]]]:
     """``start(argv, stderr_path)``: a process, terminated (then killed) at the end."""
     started: list[subprocess.Popen[bytes]] = []
 
@@ -46,13 +46,7 @@ def processes() -> Iterator[Callable[..., subprocess.Popen[bytes]]]:
 
     yield start
     for proc in started:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        tools.stop_process(proc)
 
 
 def fly_exp1(port: int, env: dict[str, str], err: Path) -> dict[str, Any]:

@@ -86,7 +86,7 @@ class WebStack:
     """The simulator, the onboard service and ``spherepilot-gcs web`` on them."""
 
     def __init__(self, tmp: Path, serve: Callable[..., Any], tools: Any) -> None:
-        self.tmp, self.truth_log = tmp, tmp / "truth.splog"
+        self.tmp, self.truth_log, self.tools = tmp, tmp / "truth.splog", tools
         self.catalog = tmp / "runs.sqlite"
         endpoints = tmp / "endpoints.json"
         serve("--lockstep", "--speedup", "2", "--course", "paper", "--seed", "0",
@@ -127,16 +127,7 @@ class WebStack:
     def stop(self) -> list[int | None]:
         codes = []
         for proc in reversed(self.procs):
-            if proc.poll() is None:
-                proc.terminate()
-                try:
-                    proc.wait(20)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-            if proc.stdout is not None:
-                proc.stdout.close()
-            codes.append(proc.returncode)
+            codes.append(self.tools.stop_process(proc, 20.0))
         return codes
 
 
