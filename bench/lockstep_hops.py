@@ -5,6 +5,8 @@ encoder frames and serial bytes -> client, with timestamps.
   torque frame handled (``Simulation.receive``), ``Simulation.step``, the serial bytes written
   to the ptys, the wait until they are readable (``PtyPort.await_readable``), the encoder
   frames encoded.
+- ``stack_hops``: the full stack (``bench/stack_bench.py run(trace=True)``: serve with a truth
+  log + ``onboard run`` + a GCS): each leg of a period from the two logs' monotonic stamps.
 - ``hop_trace``: ``serve --lockstep`` as a child process and a client that sends node 0's
   torque and waits for the period's last encoder frame (node 1's), as ``onboard run`` does.
   Every record on the vcan wire carries its sender's ``time.time()``
@@ -24,12 +26,14 @@ import json
 import math
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 import can
 import numpy as np
 
 from bench.lockstep_bench import _Served
+from onboard.log import LogReader
 from onboard.protocols import odrive_can as oc
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.emulators.pty import PtyPort
@@ -128,14 +132,45 @@ def hop_trace(steps: int = 3000) -> dict[str, Any]:
             else "child process"}
 
 
+def stack_hops(truth_log: Path, onboard_log: Path) -> dict[str, dict[str, float]]:
+    """Each leg of a full-stack lockstep period from the two logs' shared ``time.monotonic``
+    stamps: the simulator's truth log (``mono_s``: its step just done) and the onboard log
+    (``mono_s``: the tick's start; ``compute_us``: the previous tick's compute).
+
+    - ``down_us``: step done -> the onboard tick starts (pty writes and their wait, the encoder
+      frames encoded and sent, the socket hop, the onboard reader's wake-up and hand-off);
+    - ``tick_us``: the onboard tick (its compute, the torque frame's send included);
+    - ``up_us``: tick done -> the simulator's next step done (the socket hop, the simulator's
+      wake-up, the frame handled, ``Simulation.step``);
+    - ``period_us``: one tick start to the next."""
+    sim_done = LogReader(truth_log).read()["mono_s"]
+    log = LogReader(onboard_log).read()
+    starts, computes = log["mono_s"][:-1], log["compute_us"][1:] * 1e-6
+    keep = np.isfinite(starts) & np.isfinite(computes) & (computes > 0.0)
+    keep[:-1] &= np.diff(starts) < 0.05  # one recording: not across a gap of disarmed ticks
+    starts, computes = starts[keep], computes[keep]
+    ends = starts + computes
+    fed_by = np.searchsorted(sim_done, starts) - 1  # the step whose frames started the tick
+    answered = np.searchsorted(sim_done, ends)  # the step the tick's torque frame started
+    ok = (fed_by >= 0) & (answered < len(sim_done))
+    periods = np.diff(starts)
+    return {"down_us": _percentiles(list(starts[ok] - sim_done[fed_by[ok]])),
+            "tick_us": _percentiles(list(computes[ok])),
+            "up_us": _percentiles(list(sim_done[answered[ok]] - ends[ok])),
+            "period_us": _percentiles(list(periods[periods < 0.05]))}
+
+
 def _message(msg: oc.Message) -> can.Message:
     can_id, data = oc.encode(msg, 0)
     return can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
 
 
 def run() -> dict[str, Any]:
-    """Both measurements."""
-    return {"serve_step_us": serve_step_costs(), "hop_trace": hop_trace()}
+    """The three measurements (the full stack: 10 vehicle seconds)."""
+    from bench import stack_bench
+
+    return {"serve_step_us": serve_step_costs(), "hop_trace": hop_trace(),
+            "stack": stack_bench.run(10.0, trace=True)}
 
 
 if __name__ == "__main__":

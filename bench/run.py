@@ -26,6 +26,7 @@ import numpy as np
 from bench import (
     gil_bench,
     lockstep_bench,
+    lockstep_hops,
     loop_bench,
     mavlink_bench,
     realtime_check,
@@ -200,7 +201,7 @@ register("stack", {
                                  "pymavlink GCS (processes), GUIDED 3 m/s, median of 3 x 10 s",
     "stack_tick_compute_us_p50": "us, the onboard loop's compute per tick in that full stack "
                                  "(onboard log compute_us): includes the wait for the CPU "
-                                 "while the simulator and hub processes run on 2 cores",
+                                 "while the simulator process runs on 2 cores",
     "stack_tick_compute_us_p99": "us, as stack_tick_compute_us_p50, 99th percentile",
 }, _stack)
 register("realtime_stack", {
@@ -226,6 +227,12 @@ register("reader_delay_ms", "ms from a child process's send to the stamp in this
 register("serve_lockstep_x_realtime", "simulated s per wall s of serve --lockstep driven by a "
          "client that only sends torque and waits for the encoder frame (no onboard work)",
          _serve_alone)
+register("lockstep_hop_us", "us per lockstep period, p50/p90 (bench/lockstep_hops.py): "
+         "serve_step_us = the simulator's work in one process (receive the torque frame, "
+         "Simulation.step, pty writes, the wait until readable, encode the encoder frames); "
+         "hop_trace = serve --lockstep + a client sending torque: period, inbound (torque "
+         "sent -> the simulator's encoder frames encoded, by the wire's sender stamps), "
+         "outbound (encoded -> received)", lockstep_hops.run)
 register("can", {
     "can_rtt_us_p50": "us, virtual CAN round trip between two processes via the hub (4 hops)",
     "can_rtt_us_p99": "us, as can_rtt_us_p50, 99th percentile",

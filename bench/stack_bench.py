@@ -1,6 +1,7 @@
 """The full stack in processes: ``spherepilot-sim serve --lockstep`` + ``spherepilot-onboard
 run`` + a pymavlink GCS flying GUIDED at 3 m/s. Measures the lockstep speed (vehicle seconds per
-wall second) and the onboard tick compute time (from the onboard log's ``compute_us``)."""
+wall second) and the onboard tick compute time (from the onboard log's ``compute_us``); with
+``trace=True`` also each leg of a period (:func:`bench.lockstep_hops.stack_hops`)."""
 
 from __future__ import annotations
 
@@ -12,10 +13,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pymavlink import mavutil
 
+from bench import lockstep_hops
 from onboard.log import LogReader
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,14 +41,17 @@ def _command(gcs: mavutil.mavfile, command: int, *params: float) -> int | None:
     return None
 
 
-def run(vehicle_seconds: float = 20.0) -> dict[str, float]:
+def run(vehicle_seconds: float = 20.0, trace: bool = False) -> dict[str, Any]:
+    """Fly ``vehicle_seconds`` at 3 m/s; ``trace``: the simulator writes a truth log, and the
+    legs of each period are measured from it and the onboard log."""
     with tempfile.TemporaryDirectory() as tmp:
         endpoints = Path(tmp) / "endpoints.json"
+        truth = ("--truth-log", f"{tmp}/truth.splog") if trace else ()
         procs: list[subprocess.Popen[bytes]] = []
         try:
             serve = subprocess.Popen(
                 [sys.executable, "-m", "sim_bridge.cli", "serve", "--lockstep", "--course",
-                 "flat", "--endpoints", str(endpoints)],
+                 "flat", "--endpoints", str(endpoints), *truth],
                 stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=_env())
             procs.append(serve)
             assert serve.stdout is not None
@@ -82,7 +88,8 @@ def run(vehicle_seconds: float = 20.0) -> dict[str, float]:
         logs = sorted(Path(tmp, "logs").glob("*.splog"))
         compute = LogReader(logs[-1]).read()["compute_us"] if logs else np.array([np.nan])
         compute = compute[np.isfinite(compute) & (compute > 0.0)]
-        return {
+        hops = lockstep_hops.stack_hops(Path(tmp, "truth.splog"), logs[-1]) if trace else {}
+        return {**hops,
             "lockstep_speed_x_realtime": round((last.time_boot_ms - start_ms) / 1000.0 / wall, 2),
             "tick_compute_us_p50": round(float(np.percentile(compute, 50)), 1),
             "tick_compute_us_p99": round(float(np.percentile(compute, 99)), 1),

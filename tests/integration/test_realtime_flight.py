@@ -10,6 +10,8 @@ import json
 from pathlib import Path
 from types import ModuleType
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 LATE_PER_1000_MAX = 10.0
 
@@ -23,6 +25,7 @@ def _realtime_check() -> ModuleType:
     return module
 
 
+@pytest.mark.wall_clock
 def test_given_the_stack_on_the_wall_clock_then_experiment_1_flies_without_a_disarm(
         tmp_path: Path) -> None:
     row = _realtime_check().fly(tmp_path / "run", 1, "fai-hsmc", seed=3)
