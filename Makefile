@@ -23,11 +23,11 @@ demo: $(STAMP)
 	$(BIN)/spherepilot-gcs demo --exp 1 --controller fai-hsmc
 
 # Two phases: 2 pytest-xdist workers (one per core; by module, so a module's shared stack starts
-# once) for all but the tests that time the wall clock, then those alone (marked wall_clock: a
-# neighbour's load would make them late). Plain `pytest` runs everything in one process.
+# once) for all but the load-sensitive tests, then those alone (marked `alone`: they time the wall
+# clock, or their figures move with a neighbour's load). Plain `pytest` runs all in one process.
 test: $(STAMP)
-	$(BIN)/python -m pytest -n 2 --dist loadscope -m "not soak and not wall_clock"; p=$$?; \
-	$(BIN)/python -m pytest -m wall_clock; w=$$?; \
+	$(BIN)/python -m pytest -n 2 --dist loadscope -m "not soak and not alone"; p=$$?; \
+	$(BIN)/python -m pytest -m alone; w=$$?; \
 	test $$p -eq 0 -a $$w -eq 0
 
 # The robot's install path: build the wheel, install it into a fresh venv outside the checkout,

@@ -30,6 +30,12 @@ X_P99_M = 0.1
 CASES = {"baseline": "pid", "fractional": "fai-hsmc"}
 
 
+# alone: the estimate's p99 error moves with the machine's load although the clock is lockstep
+# (experiment 3, F-AIHSMC: xd p99 0.216 / 0.224 m/s > 0.2 beside two busy loops, load 6-7, with
+# the hub in a child process and in the simulator alike; within bounds at load 4)
+pytestmark = pytest.mark.alone
+
+
 @pytest.fixture(scope="module", params=sorted(CASES))
 def hard_case(request: pytest.FixtureRequest,
               tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:

@@ -161,7 +161,7 @@ def test_given_a_signing_robot_that_cannot_arm_then_arm_exits_1_with_its_prearm_
     assert "give --signing-key" in unsigned.stderr
 
 
-@pytest.mark.wall_clock
+@pytest.mark.alone
 def test_given_no_vehicle_then_status_fails_in_one_line_within_the_timeout(
     tools: Any,
 ) -> None:

@@ -25,7 +25,7 @@ def _realtime_check() -> ModuleType:
     return module
 
 
-@pytest.mark.wall_clock
+@pytest.mark.alone
 def test_given_the_stack_on_the_wall_clock_then_experiment_1_flies_without_a_disarm(
         tmp_path: Path) -> None:
     row = _realtime_check().fly(tmp_path / "run", 1, "fai-hsmc", seed=3)

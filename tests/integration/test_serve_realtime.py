@@ -19,7 +19,7 @@ serial = pytest.importorskip("serial", reason="pyserial is needed for the serial
 WINDOW_S = 2.0
 
 
-@pytest.mark.wall_clock
+@pytest.mark.alone
 def test_independent_clients_see_can_and_serial_at_their_rates(
         serve: Callable[..., object], tmp_path: Path) -> None:
     path = tmp_path / "endpoints.json"

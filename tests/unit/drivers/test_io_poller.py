@@ -10,6 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 import can
+import pytest
 
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader
 from onboard.drivers.io_poller import ERROR_BACKOFF_S, FAILURES_BEFORE_REST, IoPoller
@@ -22,6 +23,7 @@ def _sample(i: int) -> bytes:
                                     euler=EulerAngles(0.0, 0.1, 0.0), status_word=3))
 
 
+@pytest.mark.alone
 def test_given_a_drive_and_an_imu_when_the_loop_waits_then_it_reads_both_without_threads(
         open_bus: Callable[[], Any], fake_drive: Callable[..., Any],
         make_pty: Callable[[], Any], stream: Callable[..., None]) -> None:

@@ -23,7 +23,7 @@ def test_given_a_fake_timer_then_periods_and_compute_are_measured() -> None:
     assert stats.load_pct == pytest.approx(25.0)
 
 
-@pytest.mark.wall_clock
+@pytest.mark.alone
 def test_given_a_loop_then_ticks_run_until_stopped() -> None:
     seen: list[float] = []
     loop = ControlLoop(WallClock(1000.0), seen.append)
