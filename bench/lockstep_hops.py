@@ -141,7 +141,8 @@ def stack_hops(truth_log: Path, onboard_log: Path) -> dict[str, dict[str, float]
       frames encoded and sent, the socket hop, the onboard reader's wake-up and hand-off);
     - ``tick_us``: the onboard tick (its compute, the torque frame's send included);
     - ``up_us``: tick done -> the simulator's next step done (the socket hop, the simulator's
-      wake-up, the frame handled, ``Simulation.step``);
+      wake-up, the frame handled, ``Simulation.step``); negative when that step ended before
+      the tick did (the torque frame goes out mid-tick: the two overlapped);
     - ``period_us``: one tick start to the next."""
     sim_done = LogReader(truth_log).read()["mono_s"]
     log = LogReader(onboard_log).read()
@@ -151,7 +152,7 @@ def stack_hops(truth_log: Path, onboard_log: Path) -> dict[str, dict[str, float]
     starts, computes = starts[keep], computes[keep]
     ends = starts + computes
     fed_by = np.searchsorted(sim_done, starts) - 1  # the step whose frames started the tick
-    answered = np.searchsorted(sim_done, ends)  # the step the tick's torque frame started
+    answered = fed_by + 1  # the step the tick's torque frame started
     ok = (fed_by >= 0) & (answered < len(sim_done))
     periods = np.diff(starts)
     return {"down_us": _percentiles(list(starts[ok] - sim_done[fed_by[ok]])),
