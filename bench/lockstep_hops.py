@@ -37,7 +37,7 @@ from onboard.log import LogReader
 from onboard.protocols import odrive_can as oc
 from sim_bridge.emulators.drive import Frame
 from sim_bridge.emulators.pty import PtyPort
-from sim_bridge.simulation import SimConfig, Simulation
+from sim_bridge.service.simulation import SimConfig, Simulation
 from sim_bridge.vcan import VirtualCanBus, wire
 
 ENC1 = oc.make_id(1, oc.CmdId.GET_ENCODER_ESTIMATES)

@@ -5,7 +5,8 @@ The service's own objects, wired as :mod:`onboard.service` wires them: the param
 :class:`~onboard.estimation.PlanarEstimator`, :class:`~onboard.vehicle.Vehicle` (F-AIHSMC by
 default), the CAN drive client on an in-process python-can bus (:class:`_WireBus`), the IMU
 and RTK readers and the onboard log.
-The emulated robot (:class:`~sim_bridge.simulation.Simulation`) answers in the same thread in
+The emulated robot (:class:`~sim_bridge.service.simulation.Simulation`) answers in the same
+thread in
 lockstep: its frames go to the drive client's ``on_message_received`` and its Xbus/NMEA bytes to
 the readers' decoders, as their reader threads would do, OUTSIDE the timed tick. The timed part
 is exactly the loop's ``compute``: ``Vehicle.tick`` (read the drivers' latest values, estimate,
@@ -20,20 +21,21 @@ import json
 import struct
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import can
 import numpy as np
 
-from onboard.config import VehicleConfig
 from onboard.drivers import CanDriveClient, DriveClientConfig, ImuReader, RtkReader
 from onboard.estimation import PlanarEstimator
 from onboard.estimation.params import estimator_params_from_store
 from onboard.service import SimTime, _open_log, all_params
+from onboard.setup.config import VehicleConfig
 from onboard.vehicle import Devices, Vehicle
 from sim_bridge.emulators.drive import Frame
-from sim_bridge.simulation import SimConfig, Simulation
+from sim_bridge.service.simulation import SimConfig, Simulation
 
 NODES = (0, 1)
 GUIDED = 15
@@ -147,7 +149,74 @@ def run(seconds: float = 10.0, rate_hz: float = 500.0, controller: str = "fai-hs
             "max": round(float(np.median(maxes)), 1), "ticks": round(seconds * rate_hz)}
 
 
-def _fly(stack: _Stack, seconds: float) -> np.ndarray:
+PROFILED_PARTS = (
+    ("estimator predict", "estimator", "predict"),
+    ("estimator update_encoder", "estimator", "update_encoder"),
+    ("estimator update_imu", "estimator", "update_imu"),
+    ("estimator update_rtk", "estimator", "update_rtk"),
+    ("estimator estimate()", "estimator", "_compute_estimate"),
+    ("drive snapshots", "drives", "snapshot"),
+    ("sensor readout (less the updates)", "readout", "read"),
+    ("vehicle health", "vehicle", "_health"),
+    ("mode update", "mode", "update"),
+    ("controller step", "controller", "step"),
+    ("torque frame (python-can send)", "drives", "set_input_torque"),
+    ("log row", "vehicle", "log_row"),
+    ("telemetry snapshot", "vehicle", "_build_telemetry"),
+)
+"""``(part, owner, attribute)`` timed by :func:`profile_parts`; the readout's time is reported
+without the estimator updates it calls."""
+
+
+def profile_parts(seconds: float = 5.0, rate_hz: float = 500.0,
+                  controller: str = "fai-hsmc") -> dict[str, dict[str, float]]:
+    """Where the tick's time goes: each part's time per tick (us; p50 over ticks and mean,
+    which counts the parts not run every tick), by wrapping the parts' bound methods with a
+    timer (~0.1 us each added). ``rest`` is the tick less the timed parts."""
+    with tempfile.TemporaryDirectory() as tmp:
+        stack = _Stack(rate_hz, controller, Path(tmp))
+        vehicle = stack.vehicle
+        owners = {"estimator": vehicle.estimator, "drives": stack.drives,
+                  "readout": vehicle._readout, "vehicle": vehicle, "mode": vehicle.guided,
+                  "controller": vehicle.controller}
+        spent = dict.fromkeys([part for part, *_ in PROFILED_PARTS], 0.0)
+        clock = time.perf_counter
+
+        def timed(part: str, fn: Any) -> Any:
+            def wrapper(*args: Any, **kwargs: Any) -> Any:
+                t0 = clock()
+                try:
+                    return fn(*args, **kwargs)
+                finally:
+                    spent[part] += clock() - t0
+            return wrapper
+
+        for part, owner, attr in PROFILED_PARTS:
+            setattr(owners[owner], attr, timed(part, getattr(owners[owner], attr)))
+        rows: list[list[float]] = []
+
+        def on_tick(elapsed_s: float) -> None:
+            updates = sum(spent[p] for p in spent if p.startswith("estimator update"))
+            row = [spent[p] for p in spent]
+            row[list(spent).index("sensor readout (less the updates)")] -= updates
+            rows.append([*row, elapsed_s - sum(row)])
+            for p in spent:
+                spent[p] = 0.0
+
+        try:
+            _fly(stack, seconds, on_tick)
+        finally:
+            stack.close()
+    table = np.array(rows[-round(seconds * rate_hz):]) * 1e6
+    names = [*spent, "rest (vehicle bookkeeping, failsafes, modes' checks)", "whole tick"]
+    table = np.column_stack([table, table.sum(axis=1)])
+    return {name: {"p50": round(float(np.percentile(table[:, i], 50)), 1),
+                   "mean": round(float(table[:, i].mean()), 1)}
+            for i, name in enumerate(names)}
+
+
+def _fly(stack: _Stack, seconds: float,
+         on_tick: Callable[[float], None] | None = None) -> np.ndarray:
     vehicle = stack.vehicle
     k = 0
 
@@ -158,6 +227,8 @@ def _fly(stack: _Stack, seconds: float) -> np.ndarray:
         start = time.perf_counter()
         vehicle.tick(t_s)
         stack.last_compute_s = elapsed = time.perf_counter() - start
+        if on_tick is not None:
+            on_tick(elapsed)
         stack.answer()
         k += 1
         return elapsed
@@ -182,4 +253,6 @@ def _fly(stack: _Stack, seconds: float) -> np.ndarray:
 
 
 if __name__ == "__main__":
-    print(json.dumps(run()))
+    import sys
+
+    print(json.dumps(profile_parts() if sys.argv[1:] == ["--profile"] else run(), indent=1))

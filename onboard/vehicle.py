@@ -2,8 +2,11 @@
 the MAVLink endpoint may give (arm, mode, speed, mission), behind safety checks.
 
 Built by :mod:`onboard.service` (the composition root); receives its devices, estimator,
-parameters and log. Commands come from the endpoint's threads and take ``_lock``, which the tick
-holds only for its decision phase.
+parameters and log. It composes and ticks: the sensor readout (:mod:`onboard.sensors`), the
+modes, the controller, the failsafes' reactions (:mod:`onboard.failsafes.reactions`) and, every
+telemetry tick, a :class:`~onboard.mavlink.vehicle_state.VehicleState` for the MAVLink side to
+encode. Commands come from the endpoint's threads and take ``_lock``, which the tick holds only
+for its decision phase.
 """
 
 from __future__ import annotations
@@ -14,61 +17,45 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
-from onboard import transitions
-from onboard.can_bus_events import CanBusEvents
-from onboard.config import VehicleConfig
 from onboard.control.base import Controller
 from onboard.control.params import make_controller_from_params
-from onboard.drive_axis_watch import DriveAxisWatch
-from onboard.drive_loss import DriveLossReaction, LateFrameWarner, Verdict
 from onboard.drivers import CanDriveClient, ImuReader, RtkReader
 from onboard.drivers.drive_types import DriveFault, DriveSnapshot
-from onboard.errors import CommandError, SpherePilotError
-from onboard.estimation import Estimate, EstimatorHealth, PlanarEstimator
-from onboard.estimator_failsafe import EstimatorFailsafe, RawSensors, ekf_failsafe_config
-from onboard.failure_injection import FailureInjector
-from onboard.mavlink.estimator_status import estimator_status
+from onboard.estimation import EstimatorHealth, PlanarEstimator
+from onboard.events import transitions
+from onboard.events.can_bus_events import CanBusEvents
+from onboard.events.rtk_events import RtkEvents
+from onboard.failsafes.checks import VehicleHealth, check_speed_setpoint, prearm_failures
+from onboard.failsafes.drive_axis_watch import DriveAxisWatch
+from onboard.failsafes.estimator import RawSensors
+from onboard.failsafes.reactions import FailsafeReactions
 from onboard.mavlink.vehicle_api import (
     ACCEPTED,
     DENIED,
     FAILED,
-    MAV_STATE_ACTIVE,
-    MAV_STATE_CRITICAL,
-    MAV_STATE_STANDBY,
     CommandOutcome,
-    SensorHealth,
     Telemetry,
-    stale_safe,
 )
+from onboard.mavlink.vehicle_state import PublishedTelemetry, VehicleState
 from onboard.model import NominalModel
 from onboard.modes import AutoMode, GuidedMode, HoldMode, Mission, Mode
 from onboard.msgs import Reference
 from onboard.params import Param, ParamStore
 from onboard.protocols.odrive_can import AxisState, ControlMode, InputMode
-from onboard.rtk_events import RtkEvents
-from onboard.safety import (
-    Action,
-    FailsafeEvent,
-    Failsafes,
-    VehicleHealth,
-    check_speed_setpoint,
-    prearm_failures,
-    safety_config,
-)
-from onboard.sensor_inputs import SensorInputs
-from onboard.sensor_readout import SensorReadout
+from onboard.sensors.failure_injection import FailureInjector
+from onboard.sensors.inputs import SensorInputs
+from onboard.sensors.readout import SensorReadout
+from onboard.setup.config import VehicleConfig
+from onboard.support.errors import CommandError, SpherePilotError
 
 log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
-GPS_FIX_BY_QUALITY = {0: 1, 1: 3, 2: 4, 4: 6, 5: 5}  # GGA quality -> GPS_FIX_TYPE
 # a lost, not failed, drive (bus-off included: it may come back; the drive-loss brake decides)
 _SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT | DriveFault.BUS_OFF
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
-TELEMETRY_STALE_S = 0.5  # wall time without a tick: telemetry goes stale-safe (a lockstep
-# period whose frames were lost waits 0.25 s and still ticks; a live loop ticks every 2 ms)
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +91,6 @@ class Vehicle:
         self.params = params
         self.dt_s = 1.0 / rate_hz
         self._statustext = statustext
-        self._wall_fn = wall_fn
         self._lock = threading.RLock()
         self.armed = False
         self.hold = HoldMode(params.get("HOLD_DECEL"))
@@ -121,27 +107,17 @@ class Vehicle:
         self._controller_stale = False
         params.subscribe("", self._on_param_change)
         params.add_guard(self._refuse_structural_while_armed)
-        self.failsafes = Failsafes(safety_config(params))
-        self.ekf_failsafe = EstimatorFailsafe(ekf_failsafe_config(params),
-                                              encoder_sign=config.mounting.encoder_sign)
         self.failures = FailureInjector()
-        self._gcs_heard_at: float | None = None
         self._t_s = 0.0
         self._torque_nm = 0.0
         self._reference = Reference(0.0, 0.0)
         self._diagnostics: dict[str, float] = {}
         self._rtk_events = RtkEvents()
-        origin = config.origin
-        self._telemetry = Telemetry(home_lat_deg=origin.lat_deg, home_lon_deg=origin.lon_deg,
-                                    home_alt_m=origin.altitude_msl_m,
-                                    home_heading_deg=origin.heading_deg)
+        self._telemetry = PublishedTelemetry(config.origin, wall_fn)
         self._telemetry_every = max(1, round(rate_hz / TELEMETRY_HZ))
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
-        self._tick_wall_s = wall_fn()  # when the last tick ran (stale telemetry after it)
         self.snaps: list[DriveSnapshot] = []  # this tick's drive snapshots, in node order
-        self._drive_loss = DriveLossReaction()
-        self._late = LateFrameWarner()
         self._can_events = CanBusEvents()
         self.loop_healthy = True
         self._readout = SensorReadout(self.inputs, self.failures,
@@ -149,7 +125,13 @@ class Vehicle:
         self.raw = self._readout.raw  # the last raw samples (the onboard log's)
         self._disarm_request: str | None = None
         self._axis = DriveAxisWatch(devices.drives, LONG_AXIS_NODE)
-        self._warned_inconsistent = False
+        self.reactions = FailsafeReactions(
+            params, config.mounting.encoder_sign, devices.drives, self._axis,
+            statustext=lambda severity, text: self._statustext(severity, text),
+            hold=lambda t_s, cause: self._switch(self.hold, t_s, cause),
+            disarm=lambda cause: self._disarm(cause), wall_fn=wall_fn,
+        )
+        self.failsafes = self.reactions.failsafes  # the limits the commands are checked against
         self.log_row: Callable[[float, float, Reference, dict[str, float]], None] | None = None
 
     # --- parameters -------------------------------------------------------------------------
@@ -162,8 +144,7 @@ class Vehicle:
             except SpherePilotError as exc:
                 built = exc
         with self._lock:
-            self.failsafes.config = safety_config(self.params)
-            self.ekf_failsafe.config = ekf_failsafe_config(self.params)
+            self.reactions.configure(self.params)
             if gains:
                 if self.armed or built is None:
                     self._controller_stale = True
@@ -195,7 +176,7 @@ class Vehicle:
     def tick(self, t_s: float) -> None:
         """One control period at vehicle time ``t_s``."""
         self._t_s = t_s
-        self._tick_wall_s = self._wall_fn()
+        self._telemetry.ticked()
         self.estimator.predict(t_s, self._torque_nm)
         drives = self.devices.drives
         snaps = [drives.snapshot(n) for n in self.devices.nodes]  # once per tick, for all below
@@ -210,8 +191,9 @@ class Vehicle:
             self._disarm_request = None
             raw = self._raw_sensors()
             if self.armed:
-                self._watch_estimator(t_s, estimate, raw)
-                self._run_failsafes(health, estimate.xd_m_s, estimate.phi_rad, raw)
+                self.reactions.watch_estimator(t_s, estimate, raw)
+                self.reactions.run(t_s, health, estimate.xd_m_s, estimate.phi_rad, raw, snaps,
+                                   self._long_axis(snaps), in_hold=self.mode is self.hold)
             if self.mode.finished:
                 self._switch(self.hold, t_s, transitions.MISSION_COMPLETE)
             self._follow_rtk_events(estimate.health)
@@ -222,8 +204,9 @@ class Vehicle:
                     self._mode_started = True
                 self._reference = self.mode.update(t_s, planar)
             torque, self._diagnostics = 0.0, {}
-            if self.armed and self.ekf_failsafe.engaged:
-                torque, self._diagnostics = self._brake_on_raw_sensors(t_s, raw)
+            if self.armed and self.reactions.ekf_failsafe.engaged:
+                torque, self._diagnostics = self.reactions.brake_on_raw_sensors(t_s, self.dt_s,
+                                                                                raw)
             elif self.armed:
                 try:
                     torque, self._diagnostics = self.controller.step(
@@ -243,7 +226,7 @@ class Vehicle:
             self.log_row(t_s, self._torque_nm, self._reference, self._diagnostics)
         self._ticks += 1
         if self._ticks % self._telemetry_every == 0:
-            self._telemetry = self._build_telemetry(health, snaps)
+            self._telemetry.publish(self._state(health, snaps))
             for severity, text in self._can_events.update(drives.bus_health()):
                 self._statustext(severity, text)
         if self._ticks % self._bus_poll_every == 0:
@@ -252,7 +235,7 @@ class Vehicle:
 
     def _follow_rtk_events(self, health: EstimatorHealth) -> None:
         """A position reset moves the active mode's reference with the estimate; RTK resets,
-        losses and reacquisitions are reported (``onboard.rtk_events``)."""
+        losses and reacquisitions are reported (``onboard.events.rtk_events``)."""
         dx_m, texts = self._rtk_events.update(self.estimator.position_shift_m, health)
         if dx_m != 0.0 and self._mode_started:
             self.mode.shift(dx_m)
@@ -288,85 +271,9 @@ class Vehicle:
         return RawSensors(raw["imu_t_s"], sign * raw["imu_pitch_rad"],
                           sign * raw["imu_rate_rad_s"], raw["enc_vel_rad_s"])  # fmt: skip
 
-    def _watch_estimator(self, t_s: float, estimate: Estimate, raw: RawSensors) -> None:
-        """Engage the estimator failsafe when the estimate cannot be trusted (HOLD, braking on
-        the raw sensors: :mod:`onboard.estimator_failsafe`)."""
-        reason = self.ekf_failsafe.check(t_s, estimate, raw)
-        if reason is None:
-            return
-        self._statustext(2, f"EKF failsafe: {reason}: braking")
-        log.warning("estimator failsafe at %.3f s: %s", t_s, reason)
-        self._switch(self.hold, t_s, transitions.ekf_failsafe(reason))
-
-    def _brake_on_raw_sensors(self, t_s: float, raw: RawSensors) -> tuple[float, dict[str, float]]:
-        """The estimator failsafe's torque; disarm once stopped, or at once without raw data."""
-        fs = self.ekf_failsafe
-        if not fs.raw_usable(t_s, raw):
-            self._statustext(2, "EKF failsafe: no raw IMU: disarming")
-            self._disarm(transitions.ekf_failsafe("no raw IMU"))
-            return 0.0, {}
-        torque, diagnostics = fs.step(t_s, self.dt_s, raw)
-        if fs.stopped(t_s):
-            self._statustext(2, "EKF failsafe: stopped: disarming")
-            self._disarm(transitions.ekf_failsafe("stopped"))
-            return 0.0, {}
-        return torque, diagnostics
-
-    def _run_failsafes(
-        self, health: VehicleHealth, speed: float, lean: float, raw: RawSensors
-    ) -> None:
-        """The vehicle's failsafes; while the estimator failsafe brakes, they judge the raw
-        speed and lean (the estimate is what failed)."""
-        if self.ekf_failsafe.engaged:
-            health = replace(health, estimator_diverged=False)
-            speed, lean = self.ekf_failsafe.raw_speed_m_s(raw), raw.phi_rad
-        silence = None
-        if self._gcs_heard_at is not None:
-            silence = self._wall_fn() - self._gcs_heard_at
-        if health.estimator_inconsistent and not self._warned_inconsistent:
-            self._statustext(4, "EKF: sensors disagree with the model (flight, soft ground?)")
-        self._warned_inconsistent = health.estimator_inconsistent
-        event = self.failsafes.evaluate(health, speed, lean, silence, self.mode is self.hold)
-        late = self._late.update(self._t_s, sum([s.late_frames for s in self.snaps]),
-                                 self.devices.drives.config.encoder_late_s)
-        if late is not None:
-            self._statustext(4, late)
-        if self._react_to_drive_loss(event, speed):
-            return
-        drive = self._long_axis(self.snaps)
-        left = self._axis.why_not_driving(drive) if drive is not None else None
-        if left is not None:
-            event = FailsafeEvent(Action.DISARM, left)
-        if event is None:
-            return
-        if event.action is Action.DISARM:
-            self._statustext(2, f"Failsafe: {event.reason}: disarming")
-            self._disarm(transitions.failsafe(event.reason))
-        else:
-            self._statustext(3, f"Failsafe: {event.reason}: HOLD")
-            self._switch(self.hold, self._t_s, transitions.failsafe(event.reason))
-
-    def _react_to_drive_loss(self, event: FailsafeEvent | None, speed: float) -> bool:
-        """A lost drive: brake in HOLD, then disarm (``onboard.drive_loss``); True if this
-        tick's event was handled here."""
-        lost = event.reason if event is not None and event.action is Action.BRAKE else None
-        verdict = self._drive_loss.update(self._t_s, lost, speed, self.failsafes.config)
-        if verdict is Verdict.BRAKE:
-            self._statustext(2, f"Failsafe: {lost}: braking in HOLD")
-            if self.mode is not self.hold:
-                self._switch(self.hold, self._t_s, transitions.failsafe(str(lost)))
-        elif verdict is Verdict.DISARM:
-            braked_s = self._t_s - self._drive_loss.since_s
-            after = f", braked {braked_s:.2f} s" if braked_s > 0.0 else ""
-            self._statustext(2, f"Failsafe: {self._drive_loss.reason}{after}: disarming")
-            self._disarm(transitions.failsafe(f"{self._drive_loss.reason}{after}"))
-        elif verdict is Verdict.REGAINED:
-            self._statustext(4, "Drives back: staying in HOLD")
-        return lost is not None
-
     # --- state changes (call with the lock held) --------------------------------------------
     def _switch(self, mode: Mode, t_s: float, cause: transitions.Cause) -> None:
-        """Enter ``mode``; a change of mode says why (``onboard.transitions``)."""
+        """Enter ``mode``; a change of mode says why (``onboard.events.transitions``)."""
         if mode is not self.mode:
             text = transitions.mode_change_text(self.mode.name, mode.name, cause)
             self._statustext(cause.severity, text)
@@ -378,14 +285,13 @@ class Vehicle:
             mode.enter(t_s, estimate.planar)
 
     def _disarm(self, cause: transitions.Cause) -> None:
-        """Disarm (IDLE); an armed vehicle says why (``onboard.transitions``)."""
+        """Disarm (IDLE); an armed vehicle says why (``onboard.events.transitions``)."""
         if self.armed:
             self._statustext(cause.severity, transitions.disarm_text(cause))
         self.armed = False
-        self.ekf_failsafe.reset()
-        self._drive_loss.reset()
+        self.reactions.reset()
         self._torque_nm = 0.0
-        self._telemetry = replace(self._telemetry, armed=False, system_status=MAV_STATE_STANDBY)
+        self._telemetry.disarmed()
         # IDLE cuts the motor; the tick sends 0 N m every period from now on. No extra torque
         # command here: on the simulator's lockstep clock each one is a period (it put the
         # simulator a period ahead of the vehicle at every disarm).
@@ -489,77 +395,47 @@ class Vehicle:
         return CommandOutcome(ACCEPTED, text)
 
     def gcs_heartbeat(self, wall_time_s: float) -> None:
-        self._gcs_heard_at = wall_time_s
+        self.reactions.gcs_heartbeat(wall_time_s)
 
     def telemetry(self) -> Telemetry:
-        """The last tick's snapshot; stale-safe (sensors unhealthy, CRITICAL) once no tick has
-        run for ``TELEMETRY_STALE_S``: the health it holds is no longer known."""
-        if self._wall_fn() - self._tick_wall_s > TELEMETRY_STALE_S:
-            return stale_safe(self._telemetry)
-        return self._telemetry
+        """The last tick's snapshot (stale-safe once no tick has run for a while:
+        :meth:`~onboard.mavlink.vehicle_state.PublishedTelemetry.current`)."""
+        return self._telemetry.current()
 
     # --- telemetry --------------------------------------------------------------------------
-    def _build_telemetry(self, health: VehicleHealth, snaps: list[DriveSnapshot]) -> Telemetry:
-        est = self.estimator.estimate()
-        origin = self.config.origin
-        lat, lon = origin.to_lat_lon(*origin.to_north_east(est.x_m if est.health.ready else 0.0,
-                                                           0.0))
+    def _state(self, health: VehicleHealth, snaps: list[DriveSnapshot]) -> VehicleState:
+        """This tick's state for the MAVLink side (:mod:`onboard.mavlink.vehicle_state`)."""
         fix = self.devices.rtk.latest() if self.devices.rtk is not None else None
-        gga = fix.gga if fix is not None else None
         nodes = self.devices.nodes
         drive = (snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes
                  else self.devices.drives.snapshot(LONG_AXIS_NODE))
-        status = MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
-        if health.estimator_diverged or not all(health.drives_healthy) or self.ekf_failsafe.engaged:
-            status = MAV_STATE_CRITICAL if self.armed else status
-        imu_snap = self.devices.imu.snapshot() if self.devices.imu is not None else None
-        sensors = SensorHealth(
-            imu_present=imu_snap is not None and imu_snap.found,
-            imu_healthy=imu_snap is not None and imu_snap.healthy,
-            gps_present=gga is not None,
-            gps_healthy=health.rtk_fix_quality >= self.failsafes.config.rtk_fix_min,
-            motors_present=all(health.drives_found),
-            motors_healthy=all(health.drives_healthy) and not any(health.drive_errors),
-            estimator_healthy=(est.health.ready and not est.health.diverged
-                               and not self.ekf_failsafe.engaged),
-            prearm_ok=not prearm_failures(health, self.failsafes.config),
-        )
-        return replace(
-            self._telemetry,
+        return VehicleState(
             time_s=self._t_s,
             armed=self.armed,
             custom_mode=self.mode.number,
-            system_status=status,
-            mission_items=2 * len(self.auto.mission.segments),
+            mission_segments=len(self.auto.mission.segments),
             mission_run=self.auto.runs,
             mission_segment=self.auto.current,
-            x_m=_finite_or(est.x_m, 0.0),
-            vx_m_s=_finite_or(est.xd_m_s, 0.0),
-            phi_rad=_finite_or(est.phi_rad, 0.0),
-            phid_rad_s=_finite_or(est.phid_rad_s, 0.0),
-            lat_deg=lat,
-            lon_deg=lon,
-            alt_m=origin.altitude_msl_m,
-            gps_fix_type=GPS_FIX_BY_QUALITY.get(health.rtk_fix_quality, 0),
-            gps_satellites=(gga.satellites or 0) if gga is not None else 0,
-            gps_hdop=(gga.hdop or 0.0) if gga is not None else 0.0,
-            battery_voltage_v=drive.bus_voltage_v if drive.bus_voltage_v is not None else math.nan,
-            battery_current_a=drive.bus_current_a if drive.bus_current_a is not None else math.nan,
+            health=health,
+            prearm_ok=not prearm_failures(health, self.failsafes.config),
+            rtk_fix_min=self.failsafes.config.rtk_fix_min,
+            estimate=self.estimator.estimate(),
+            estimator_stats=self.estimator.stats(),
+            estimator_params=self.estimator.params,
+            ekf_failsafe_engaged=self.reactions.ekf_failsafe.engaged,
+            imu=self.devices.imu.snapshot() if self.devices.imu is not None else None,
+            gga=fix.gga if fix is not None else None,
+            drive=drive,
             torque_nm=self._torque_nm,
-            reference_x_m=self._reference.x_m,
-            reference_v_m_s=self._reference.xd_m_s,
+            reference=self._reference,
             reference_phi_rad=self._balance.balance_angle_rad(self._reference.xd_m_s),
-            sensors=sensors,
-            estimator=estimator_status(est, self.estimator.stats(), self.estimator.params,
-                                       self.ekf_failsafe.engaged),
             controller=self.controller.name,
-            diagnostics=tuple((k[:10], v) for k, v in self._diagnostics.items()),
+            diagnostics=self._diagnostics,
         )
 
     def publish_loop_stats(self, period_p99_us: float, overruns: int, load_pct: float) -> None:
         """Loop statistics for SYS_STATUS (called by the service now and then)."""
-        self._telemetry = replace(self._telemetry, loop_period_p99_us=period_p99_us,
-                                  loop_overruns=overruns, loop_load_pct=load_pct)
+        self._telemetry.loop_stats(period_p99_us, overruns, load_pct)
 
     def request_disarm(self, reason: str) -> None:
         """Ask for a disarm at the next tick (safe from any thread, e.g. a watchdog)."""
@@ -577,7 +453,3 @@ def _usable(health: EstimatorHealth) -> bool:
     """An estimate the modes and the controller may use: ``ready`` gates ARMING; once armed a
     passing inconsistency (flight over a ramp) must not freeze the reference."""
     return health.initialised and health.encoder_calibrated and not health.diverged
-
-
-def _finite_or(value: float, default: float) -> float:
-    return value if math.isfinite(value) else default

@@ -30,7 +30,17 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ground.analysis.metrics import (
+from ground.analysis.telemetry import (
+    END_TOLERANCE_S,
+    Start,
+    find_start,
+    mission_end,
+    reference_x,
+    resample,
+    samples_in_run,
+)
+from ground.analysis.telemetry_log import TelemetryError, TelemetryLog, read_telemetry
+from paper.indicators import (
     DEFAULT_BAND,
     Band,
     Trace,
@@ -39,16 +49,7 @@ from ground.analysis.metrics import (
     torque_indicators,
     tracking_errors,
 )
-from ground.analysis.telemetry import (
-    END_TOLERANCE_S,
-    Start,
-    find_start,
-    mission_end,
-    reference_x,
-    resample,
-)
-from ground.analysis.telemetry_log import TelemetryError, TelemetryLog, read_telemetry
-from ground.tables import table
+from paper.text_table import table
 
 REACH_TOL_M = 1e-3
 """A reference this close to a distance segment's end has reached it (float32 telemetry)."""
@@ -58,7 +59,8 @@ __all__ = ["ProfileRun", "SegmentSpec", "build_profile_run", "format_profile_rep
 
 
 class SegmentSpec(Protocol):
-    """A profile segment (``ground.profile.Segment``): exactly one of the lengths is set."""
+    """A profile segment (``ground.experiment.profile.Segment``): exactly one of the lengths is
+    set."""
 
     @property
     def speed_m_s(self) -> float: ...
@@ -153,10 +155,7 @@ def build_profile_run(log: TelemetryLog, segments: Sequence[SegmentSpec]) -> Pro
     start = find_start(log, speeds[0])
     left = mission_end(log, start, min(speeds))
     t_pos, x_pos = log.x_m.in_epoch(start.epoch)
-    stop = left if left is not None else math.inf
-    keep = (t_pos >= start.boot_s) & (t_pos <= stop + 1e-6)
-    if np.count_nonzero(keep) < 2:
-        raise TelemetryError("fewer than two LOCAL_POSITION_NED samples after the start")
+    keep = samples_in_run(log, start, left if left is not None else math.inf)
     t_b = t_pos[keep]
     t = t_b - start.boot_s
     pitch = resample(log.pitch_rad, start.epoch, -math.inf, t_b)

@@ -34,24 +34,22 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from types import MappingProxyType
 from typing import Any, Protocol
 
 import numpy as np
 
-from ground.analysis.compare import compare, compare_table
-from ground.analysis.metrics import DEFAULT_BAND, EXPERIMENTS, Band, Experiment, Trace, indicators
-from ground.analysis.plots import plot_traces
 from ground.analysis.telemetry_log import Series, TelemetryError, TelemetryLog, read_telemetry
+from ground.mavlink.commands import AUTO_MODE
+from paper.course import PAPER_FEATURES
+from paper.experiments import EXPERIMENTS, Experiment
+from paper.indicators import DEFAULT_BAND, Band, Trace, indicators
+from paper.plots import plot_traces
+from paper.table5 import compare, compare_table
 
-__all__ = ["COURSE_FEATURES", "PAPER_FEATURES", "Start", "TelemetryError", "TelemetryRun",
+__all__ = ["Start", "TelemetryError", "TelemetryRun",
            "build_run", "compare", "compare_table", "export_csv", "load_run", "plot_runs",
            "telemetry_indicators"]
 
-AUTO_MODE = 10  # Rover's AUTO custom_mode
-PAPER_FEATURES: Mapping[str, float] = MappingProxyType({"D1": 45.0, "D2": 47.0, "D3": 52.0})
-COURSE_FEATURES: Mapping[str, Mapping[str, float]] = MappingProxyType(
-    {"paper": PAPER_FEATURES, "flat": MappingProxyType({})})
 START_SPEED_FRACTION = 0.5
 HEARTBEAT_SLACK_S = 1.0
 """How long after the first AUTO heartbeat's date the speed jump may still show up."""
@@ -212,6 +210,20 @@ def mission_end(log: TelemetryLog, start: Start, speed: float) -> float | None:
     return min(ends, default=None)
 
 
+def samples_in_run(log: TelemetryLog, start: Start, stop_s: float) -> np.ndarray:
+    """Which LOCAL_POSITION_NED samples of the start's epoch lie from the start to ``stop_s``,
+    or an error saying why fewer than two do."""
+    t_pos, _ = log.x_m.in_epoch(start.epoch)
+    keep = (t_pos >= start.boot_s) & (t_pos <= stop_s + 1e-6)
+    if np.count_nonzero(keep) >= 2:
+        return keep
+    last = f"{float(t_pos[-1]):.2f} s" if t_pos.size else "none"
+    raise TelemetryError(
+        f"fewer than two LOCAL_POSITION_NED samples between the start at {start.boot_s:.2f} s "
+        f"(vehicle time, {start.method}) and the end at {stop_s:.2f} s (last sample: {last}): "
+        "the run ended, or telemetry stopped, as it began")
+
+
 def build_run(log: TelemetryLog, experiment: Experiment | int = 1) -> TelemetryRun:
     """The experiment's trace from ``log`` (see the module docstring for t = 0)."""
     exp = EXPERIMENTS[experiment] if isinstance(experiment, int) else experiment
@@ -221,9 +233,7 @@ def build_run(log: TelemetryLog, experiment: Experiment | int = 1) -> TelemetryR
     left_early = left is not None and left < end - END_TOLERANCE_S
     stop = left if left_early and left is not None else end
     t_pos, x_pos = log.x_m.in_epoch(start.epoch)
-    keep = (t_pos >= start.boot_s) & (t_pos <= stop + 1e-6)
-    if np.count_nonzero(keep) < 2:
-        raise TelemetryError("fewer than two LOCAL_POSITION_NED samples after the start")
+    keep = samples_in_run(log, start, stop)
     t_b = t_pos[keep]
     pitch = resample(log.pitch_rad, start.epoch, -math.inf, t_b)
     if pitch is None:

@@ -28,12 +28,11 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from onboard.control import ahsmc, faihsmc, hsmc, pid
-from onboard.errors import ConfigError
 from onboard.fractional import METHODS
 from onboard.fractional.cfe import MAX_CFE_ORDER
 from onboard.params import Param
+from onboard.support.errors import ConfigError
 
-CONTROLLERS: tuple[str, ...] = ("fai-hsmc", "ahsmc", "hsmc", "pid")
 PREFIXES: Mapping[str, str] = {
     "fai-hsmc": "FAI_", "ahsmc": "AHSMC_", "hsmc": "HSMC_", "pid": "PID_",
 }
@@ -167,6 +166,8 @@ FAI_ENUMS: tuple[EnumRow, ...] = (  # choice order is the wire value: append, ne
             ("correct", "as printed")),
     EnumRow("second_layer", "LAYER2", ("derivative", "d-alpha"), "second layer: S_i' (eq. 30) "
             "or D^alpha S_i"),
+    EnumRow("implementation", "IMPL", ("python", "compiled"), "step: the Python form or the "
+            "compiled kernel (alpha = 1, smooth, lyapunov, current; else Python)"),
 )
 FAI_OPTIONS: tuple[OptionRow, ...] = (
     OptionRow("cfe", "cfe_order", "CFE_ORD", 1, MAX_CFE_ORDER, "", "CFE approximation order", True),
@@ -191,7 +192,7 @@ def known_controller(controller: str) -> str:
     """``controller`` itself, or ControllerConfigError listing the controllers."""
     if controller not in PREFIXES:
         raise ControllerConfigError(
-            f"unknown controller {controller!r}: choose from {', '.join(CONTROLLERS)}"
+            f"unknown controller {controller!r}: choose from {', '.join(PREFIXES)}"
         )
     return controller
 

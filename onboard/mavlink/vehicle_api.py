@@ -1,4 +1,5 @@
-"""The contract between the MAVLink endpoint and the vehicle (the composition root).
+"""The contract between the MAVLink endpoint and the vehicle (:mod:`onboard.vehicle`; both are
+built and wired by :mod:`onboard.service`, the composition root).
 
 The endpoint never reaches into the loop: it reads a frozen :class:`Telemetry` snapshot that the
 loop publishes each tick, and asks for changes through :class:`VehicleCommands`, which answer
@@ -142,7 +143,8 @@ class VehicleCommands(Protocol):
     def mission(self) -> Mission: ...
 
     def inject_failure(self, unit: float, kind: float, instance: float) -> CommandOutcome:
-        """MAV_CMD_INJECT_FAILURE into the estimator's inputs (:mod:`onboard.failure_injection`)."""
+        """MAV_CMD_INJECT_FAILURE into the estimator's inputs
+        (:mod:`onboard.sensors.failure_injection`)."""
         ...
 
     def gcs_heartbeat(self, wall_time_s: float) -> None:

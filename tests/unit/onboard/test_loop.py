@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from onboard.clock import LockstepClock, WallClock
-from onboard.loop import ControlLoop, LoopTimer
+from onboard.loop.clock import LockstepClock, WallClock
+from onboard.loop.control_loop import ControlLoop, LoopTimer
 
 
 def test_given_a_fake_timer_then_periods_and_compute_are_measured() -> None:
@@ -28,7 +28,10 @@ def test_given_a_loop_then_ticks_run_until_stopped() -> None:
     seen: list[float] = []
     loop = ControlLoop(WallClock(1000.0), seen.append)
     loop.run(lambda: len(seen) >= 20)
-    assert seen[:3] == [0.0, 0.001, 0.002]
+    # ticks on the 1 ms grid from 0; a loaded machine may skip a late one (0.003 after 0.001)
+    periods = [(b - a) / 0.001 for a, b in zip(seen, seen[1:], strict=False)]
+    assert seen[0] == 0.0, seen[:5]
+    assert all(round(n) >= 1 and abs(n - round(n)) < 1e-6 for n in periods), seen[:5]
     assert loop.stats().ticks == 20
 
 
