@@ -83,13 +83,7 @@ def stack(serve: Callable[..., Any], tools: Any, tmp_path: Path) -> Iterator[Cal
 
     yield start
     for s in started:
-        if s.proc.poll() is None:
-            s.proc.terminate()
-            try:
-                s.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                s.proc.kill()
-                s.proc.wait()
+        tools.stop_process(s.proc)
 
 
 def one_line(text: str) -> str:
@@ -167,6 +161,7 @@ def test_given_a_signing_robot_that_cannot_arm_then_arm_exits_1_with_its_prearm_
     assert "give --signing-key" in unsigned.stderr
 
 
+@pytest.mark.alone
 def test_given_no_vehicle_then_status_fails_in_one_line_within_the_timeout(
     tools: Any,
 ) -> None:
