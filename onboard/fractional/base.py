@@ -10,7 +10,6 @@ import math
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from scipy import signal
 
 INTEGER_ORDER_TOL = 1e-9
 """Orders closer than this to an integer are treated as that integer (no fractional part)."""
@@ -97,6 +96,8 @@ class SosOperator:
     ) -> None:
         self.order = order
         self.dt_s = dt_s
+        from scipy import signal  # here, not at import: scipy.signal takes ~0.9 s to load
+
         sos = signal.zpk2sos(zeros, poles, gain)
         self._sections = tuple(
             (float(b0), float(b1), float(b2), float(a1), float(a2)) for b0, b1, b2, _, a1, a2 in sos
@@ -145,6 +146,8 @@ class SosOperator:
 
     def frequency_response(self, w_rad_s: np.ndarray) -> np.ndarray:
         """Complex response ``H(exp(j w T))`` at angular frequencies ``w_rad_s`` (rad/s)."""
+        from scipy import signal
+
         sos = np.array([[b0, b1, b2, 1.0, a1, a2] for b0, b1, b2, a1, a2 in self._sections])
         _, response = signal.sosfreqz(sos, worN=np.asarray(w_rad_s, dtype=float) * self.dt_s)
         return response

@@ -15,7 +15,6 @@ import operator
 
 import numpy as np
 from numpy.polynomial import polynomial as npoly
-from scipy import signal
 
 from onboard.fractional.base import SosOperator, check_order, check_period, integer_zpk, split_order
 
@@ -92,6 +91,8 @@ class CfeOperator(SosOperator):
         n, frac = split_order(order)
         zeros, poles, gain = integer_zpk(n, dt_s)
         if frac:
+            from scipy import signal  # at construction only (~0.9 s to load)
+
             b, a = cfe_coefficients(frac, self.cfe_order, dt_s)
             frac_zeros, frac_poles, frac_gain = signal.tf2zpk(b, a)
             if max(np.abs(frac_zeros).max(), np.abs(frac_poles).max()) >= 1.0:

@@ -16,7 +16,6 @@ import math
 import operator
 
 import numpy as np
-from scipy import signal
 
 from onboard.fractional.base import SosOperator, check_order, check_period, integer_zpk, split_order
 
@@ -55,6 +54,8 @@ class OustaloupOperator(SosOperator):
         int_order, frac = split_order(order)
         zeros, poles, gain = integer_zpk(int_order, dt_s)
         if frac:
+            from scipy import signal  # at construction only (~0.9 s to load)
+
             frac_zeros, frac_poles, frac_gain = signal.bilinear_zpk(
                 *_oustaloup_zpk(frac, self.n, w_low, w_high), fs=1.0 / dt_s
             )
