@@ -54,6 +54,7 @@ log = logging.getLogger("spherepilot.vehicle")
 LONG_AXIS_NODE = 0
 # a lost, not failed, drive (bus-off included: it may come back; the drive-loss brake decides)
 _SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT | DriveFault.BUS_OFF
+_NOT_SILENT_BITS = ~int(_SILENT)  # int arithmetic: an IntFlag's ``&`` and ``~`` cost ~2 us each
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
 
@@ -118,6 +119,8 @@ class Vehicle:
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
         self.snaps: list[DriveSnapshot] = []  # this tick's drive snapshots, in node order
+        self._health_inputs: tuple[object, ...] = ()  # what the last VehicleHealth was built of
+        self._last_health: VehicleHealth | None = None
         self._can_events = CanBusEvents()
         self.loop_healthy = True
         self._readout = SensorReadout(self.inputs, self.failures,
@@ -181,7 +184,9 @@ class Vehicle:
         drives = self.devices.drives
         snaps = [drives.snapshot(n) for n in self.devices.nodes]  # once per tick, for all below
         self.snaps = snaps
-        self._read_sensors(t_s, snaps)
+        drive = self._long_axis(snaps)
+        self._readout.read(t_s, drive or drives.snapshot(LONG_AXIS_NODE), self.devices.imu,
+                           self.devices.rtk)
         estimate = self.estimator.estimate()
         health = self._health(snaps)
         with self._lock:
@@ -189,11 +194,11 @@ class Vehicle:
                 self._statustext(2, f"Failsafe: {self._disarm_request}: disarming")
                 self._disarm(transitions.failsafe(self._disarm_request))
             self._disarm_request = None
-            raw = self._raw_sensors()
-            if self.armed:
+            if self.armed:  # the raw samples are the armed failsafes' only
+                raw = self._raw_sensors()
                 self.reactions.watch_estimator(t_s, estimate, raw)
                 self.reactions.run(t_s, health, estimate.xd_m_s, estimate.phi_rad, raw, snaps,
-                                   self._long_axis(snaps), in_hold=self.mode is self.hold)
+                                   drive, in_hold=self.mode is self.hold)
             if self.mode.finished:
                 self._switch(self.hold, t_s, transitions.MISSION_COMPLETE)
             self._follow_rtk_events(estimate.health)
@@ -205,8 +210,8 @@ class Vehicle:
                 self._reference = self.mode.update(t_s, planar)
             torque, self._diagnostics = 0.0, {}
             if self.armed and self.reactions.ekf_failsafe.engaged:
-                torque, self._diagnostics = self.reactions.brake_on_raw_sensors(t_s, self.dt_s,
-                                                                                raw)
+                torque, self._diagnostics = self.reactions.brake_on_raw_sensors(
+                    t_s, self.dt_s, self._raw_sensors())
             elif self.armed:
                 try:
                     torque, self._diagnostics = self.controller.step(
@@ -217,7 +222,6 @@ class Vehicle:
                     self._statustext(2, f"controller failed ({type(exc).__name__}): disarming")
                     self._disarm(transitions.controller_failed(type(exc).__name__))
                     torque = 0.0
-            drive = self._long_axis(snaps)
             if not self.armed and drive is not None:
                 self._axis.keep_idle(drive)
         self._torque_nm = torque if math.isfinite(torque) else 0.0
@@ -247,23 +251,28 @@ class Vehicle:
         nodes = self.devices.nodes
         return snaps[nodes.index(LONG_AXIS_NODE)] if LONG_AXIS_NODE in nodes and snaps else None
 
-    def _read_sensors(self, t_s: float, snaps: list[DriveSnapshot]) -> None:
-        drive = self._long_axis(snaps) or self.devices.drives.snapshot(LONG_AXIS_NODE)
-        self._readout.read(t_s, drive, self.devices.imu, self.devices.rtk)
-
     def _health(self, snaps: list[DriveSnapshot] | None = None) -> VehicleHealth:
-        """Health now; ``snaps`` are this tick's drive snapshots (taken now if None)."""
+        """Health now; ``snaps`` are this tick's drive snapshots (taken now if None). The
+        last tick's (immutable) health again when its inputs are the same: they change a few
+        times per flight, and building it costs ~5 us every tick."""
         if snaps is None:
             snaps = [self.devices.drives.snapshot(n) for n in self.devices.nodes]
         est = self.estimator.health()
         fix = self.devices.rtk.latest() if self.devices.rtk is not None else None
         quality = int(fix.gga.fix_quality) if fix is not None and fix.gga is not None else 0
-        return VehicleHealth(  # positional, in field order (list comprehensions: every tick)
-            tuple([s.found for s in snaps]), tuple([s.healthy for s in snaps]),
+        inputs = (*[(s.found, s.faults, s.axis_error) for s in snaps], est.ready, est.diverged,
+                  est.inconsistent, quality, self.loop_healthy)
+        if inputs == self._health_inputs and self._last_health is not None:
+            return self._last_health
+        faults = [int(s.faults) for s in snaps]
+        health = VehicleHealth(  # positional, in field order
+            tuple([s.found for s in snaps]), tuple([not f for f in faults]),
             tuple([s.axis_error or 0 for s in snaps]), est.ready, est.diverged,
             est.inconsistent, quality, self.loop_healthy,
-            tuple([bool(s.faults) and not s.faults & ~_SILENT for s in snaps]),
+            tuple([bool(f) and not f & _NOT_SILENT_BITS for f in faults]),
         )  # fmt: skip
+        self._health_inputs, self._last_health = inputs, health
+        return health
 
     def _raw_sensors(self) -> RawSensors:
         """The raw IMU and encoder samples with the mounting signs (the estimator failsafe's)."""
