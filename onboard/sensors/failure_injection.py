@@ -59,6 +59,8 @@ class FailureInjector:
     def __init__(self) -> None:
         self._types = {unit: OK for unit in Unit}
         self._held: dict[Unit, object] = {}
+        self.active = False
+        """Some unit has a failure (else the samples need not go through the injector)."""
 
     def inject(self, unit_code: float, type_code: float, instance: float) -> str | None:
         """Apply a command's parameters; the refusal's reason, or None when applied."""
@@ -74,15 +76,12 @@ class FailureInjector:
             return f"there is one {unit.value} (instance 0 or 1, not {instance:g})"
         self._types[unit] = kind
         self._held.pop(unit, None)
+        self.active = any(kind != OK for kind in self._types.values())
         return None
 
     def describe(self, unit_code: float) -> str:
         unit = UNITS[int(unit_code)]
         return f"{unit.value} {TYPE_NAMES[self._types[unit]]}"
-
-    @property
-    def active(self) -> bool:
-        return any(kind != OK for kind in self._types.values())
 
     def imu(self, sample: ImuSample) -> ImuSample | None:
         kind = self._types[Unit.IMU]

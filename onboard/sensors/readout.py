@@ -29,7 +29,9 @@ class SensorReadout:
 
     def read(self, t_s: float, drive: DriveSnapshot, imu: ImuReader | None,
              rtk: RtkReader | None) -> None:
-        """Feed this tick's new samples of drive 0's encoder, the IMU and the RTK."""
+        """Feed this tick's new samples of drive 0's encoder, the IMU and the RTK (through
+        the failure injector while it has a failure)."""
+        failures = self._failures
         position = drive.pos_rad
         if drive.encoder_frames != self._seen["encoder"] and position is not None:
             self._seen["encoder"] = drive.encoder_frames
@@ -40,8 +42,9 @@ class SensorReadout:
             t_m = t_s
             if self._stamp_by_reception and drive.encoder_stamp_s is not None:
                 t_m = t_s - max(0.0, drive.time_s - drive.encoder_stamp_s)
-            encoder = self._failures.encoder(position, velocity)
-            if encoder is not None:
+            if not failures.active:  # the common case: no hook to go through
+                self._inputs.encoder(t_m, position, velocity)
+            elif (encoder := failures.encoder(position, velocity)) is not None:
                 self._inputs.encoder(t_m, *encoder)
         if imu is not None:
             latest = imu.latest()
@@ -53,13 +56,14 @@ class SensorReadout:
                     self.raw["imu_t_s"] = measured_at_s
                 rate = latest.sample.rate_of_turn_rad_s
                 self.raw["imu_rate_rad_s"] = rate.y if rate is not None else math.nan
-                sample = self._failures.imu(latest.sample)
+                sample = failures.imu(latest.sample) if failures.active else latest.sample
                 if sample is not None:
                     self._inputs.imu(measured_at_s, sample)
         if rtk is not None:
             fix = rtk.latest()
             if fix.gga is not None and fix.gga_rx_time_s != self._seen["rtk"]:
                 self._seen["rtk"] = fix.gga_rx_time_s or 0.0
-                injected = self._failures.rtk((fix.gga, fix.vtg, fix.gst))
-                if injected is not None:
+                if not failures.active:
+                    self._inputs.rtk(t_s, fix.gga, fix.vtg, fix.gst)
+                elif (injected := failures.rtk((fix.gga, fix.vtg, fix.gst))) is not None:
                     self._inputs.rtk(t_s, *injected)
