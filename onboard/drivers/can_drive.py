@@ -53,6 +53,7 @@ MAX_FRAMES_PER_READ = 64  # read_ready() returns after this many (the loop must 
 ERROR_BACKOFF_S = 0.1  # pause after a receive error, so a dead bus does not spin
 MAX_BUS_DELAY_S = 0.5  # a frame's bus timestamp older than this is not of this clock: ignored
 BUS_STAMP_TOLERANCE_S = 0.001  # a bus timestamp this far in the future is clock granularity
+_SET_INPUT_TORQUE = int(oc.CmdId.SET_INPUT_TORQUE)
 
 
 def open_can_bus(interface: str | None, channel: str | int | None,
@@ -431,7 +432,12 @@ class CanDriveClient:
             node.torque_commands += 1
             node.clamped += int(clamped != value)
             node.last_torque_nm = clamped
-        return self._send(node, oc.SetInputTorque(clamped))
+        # the frame ``_send(node, oc.SetInputTorque(clamped))`` builds, without the message
+        # object and encode's checks (the node is configured, the clamped torque finite): every
+        # tick. A new can.Message per frame: a bus may keep the one it was given.
+        return self._transmit(node, can.Message(
+            arbitration_id=node.node_id << 5 | _SET_INPUT_TORQUE,
+            data=oc.input_torque_data(clamped), is_extended_id=False))
 
     def set_axis_state(self, node_id: int, state: oc.AxisState | int) -> bool:
         """Send Set_Axis_State (e.g. ``AxisState.CLOSED_LOOP_CONTROL``, ``IDLE``)."""

@@ -503,6 +503,13 @@ def encode(msg: Message, node_id: int) -> tuple[int, bytes]:
     return node_id << 5 | msg.CMD_ID, data
 
 
+def input_torque_data(torque_nm: float) -> bytes:
+    """Set_Input_Torque's data field, as ``encode(SetInputTorque(torque_nm), node)[1]``: the
+    per-tick command without the message object (``struct.error``/``OverflowError`` beyond
+    binary32's range, where ``encode`` raises :class:`EncodeError`)."""
+    return _F32_TX.pack(torque_nm)
+
+
 def encode_request(cmd_id: CmdId, node_id: int) -> tuple[int, int]:
     """``(arbitration_id, dlc)`` of the remote (RTR) frame that asks ``node_id`` for a Get_*
     message; the DLC is the length of the answer. Send it with ``is_remote_frame=True``."""
