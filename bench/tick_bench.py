@@ -161,7 +161,7 @@ PROFILED_PARTS = (
     ("controller step", "controller", "step"),
     ("torque frame (python-can send)", "drives", "set_input_torque"),
     ("log row", "vehicle", "log_row"),
-    ("telemetry snapshot", "vehicle", "_build_telemetry"),
+    ("telemetry snapshot", "vehicle", "_state"),
 )
 """``(part, owner, attribute)`` timed by :func:`profile_parts`; the readout's time is reported
 without the estimator updates it calls."""
