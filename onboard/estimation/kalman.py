@@ -61,6 +61,9 @@ from .resets import RtkSupervisor
 
 SENSORS = ("encoder", "imu", "rtk", "rtk_speed")
 _SYMMETRISE_EVERY = 512
+# module names for the results: a 3.11 Enum member read from its class costs ~0.15 us
+_ACCEPTED, _REJECTED, _IGNORED, _RESET = (Fusion.ACCEPTED, Fusion.REJECTED, Fusion.IGNORED,
+                                          Fusion.RESET)
 
 
 class PlanarEstimator:
@@ -204,17 +207,17 @@ class PlanarEstimator:
             return Fusion.INVALID
         if not self._initialised:
             mon.ignored += 1
-            return Fusion.IGNORED
+            return _IGNORED
         if not self._calibrated:
             past = self._state_at(t_m)
             if past is None:
                 mon.ignored += 1
-                return Fusion.IGNORED
+                return _IGNORED
             s, r, xs = self.params.encoder_sign, self._radius_m, self._xs
             # the reading referred to now: plus the motion s (dx/R + dphi) since it was taken
             self._anchor_offset(angle + s * ((xs[IX] - past[IX]) / r + xs[IPHI] - past[IPHI]))
             self._last["encoder"] = t_m
-            return Fusion.RESET
+            return _RESET
         timer = self._timers["encoder"]
         R = None  # the models' own, unless the time stamp's jitter adds rate x jitter
         jitter = self.params.encoder_time_jitter_s
@@ -224,11 +227,11 @@ class PlanarEstimator:
             res = self._fuse(mon, self._models["encoder_angle"], t_m, angle, R=R)
         else:
             res = self._fuse(mon, self._models["encoder"], t_m, angle, rate, R=R)
-        if res is not Fusion.IGNORED:  # gated (a sample too old for the history is late)
+        if res is not _IGNORED:  # gated (a sample too old for the history is late)
             timer.seen(t_m)
-        if res is Fusion.REJECTED and timer.rejected(t_m):
+        if res is _REJECTED and timer.rejected(t_m):
             res = self._reset_from_encoder(t_m, angle)
-        if res is Fusion.ACCEPTED or res is Fusion.RESET:
+        if res is _ACCEPTED or res is _RESET:
             timer.accepted()
             self._last["encoder"] = t_m
         return res
@@ -264,11 +267,11 @@ class PlanarEstimator:
             res = self._fuse(mon, self._models["imu_pitch"], t_m, pitch, gate_scale=scale)
         else:
             res = self._fuse(mon, self._models["imu"], t_m, pitch, rate, gate_scale=scale)
-        if res is not Fusion.IGNORED:  # gated (a sample too old for the history is late)
+        if res is not _IGNORED:  # gated (a sample too old for the history is late)
             timer.seen(t_m)
-        if res is Fusion.REJECTED and timer.rejected(t_m):
+        if res is _REJECTED and timer.rejected(t_m):
             res = self._reset_from_imu(t_m, pitch, rate)
-        if res is Fusion.ACCEPTED or res is Fusion.RESET:
+        if res is _ACCEPTED or res is _RESET:
             timer.accepted()
             self._last["imu"] = t_m
         return res
@@ -298,16 +301,16 @@ class PlanarEstimator:
         sup = self._rtk
         if sup.reacquired(t_m, good):
             res = self._reset_position(t_m, x, sigma)
-            sup.reacquire_resets += res is Fusion.RESET
+            sup.reacquire_resets += res is _RESET
         else:
             R = np.array([[sigma * sigma]])  # 20 Hz: not per tick
             res = self._fuse(mon, self._models["rtk"], t_m, x, R=R)
-            if res is Fusion.REJECTED and sup.jumped(t_m, good):
+            if res is _REJECTED and sup.jumped(t_m, good):
                 res = self._reset_position(t_m, x, sigma)
-                sup.jump_resets += res is Fusion.RESET
-        if res is not Fusion.IGNORED:
+                sup.jump_resets += res is _RESET
+        if res is not _IGNORED:
             self._timers["rtk"].seen(t_m)
-        if res is Fusion.ACCEPTED or res is Fusion.RESET:
+        if res is _ACCEPTED or res is _RESET:
             sup.fused()
             self._last["rtk"] = t_m
         if speed is not None:
@@ -410,13 +413,13 @@ class PlanarEstimator:
         xs = self._xs
         if age < -p.max_future_s:
             mon.ignored += 1
-            return Fusion.IGNORED
+            return _IGNORED
         delayed = age > p.fresh_window_s
         if delayed:
             past = self._history.at(t_m, t, xs)
             if past is None:
                 mon.ignored += 1
-                return Fusion.IGNORED
+                return _IGNORED
             dx = [a - b for a, b in zip(xs, past, strict=True)]
         else:
             dx = [age * q for q in self._xdot]
@@ -436,14 +439,14 @@ class PlanarEstimator:
         if result != ACCEPTED:
             if result == REJECTED:
                 mon.record(nis, dof, False)
-                return Fusion.REJECTED
+                return _REJECTED
             mon.invalid += 1
             return Fusion.INVALID
         mon.record(nis, dof, True)
         if delayed:
             self._history.shift([a - b for a, b in zip(new, xs, strict=True)])
         self._xs = new
-        return Fusion.ACCEPTED
+        return _ACCEPTED
 
     def _try_initialise(self) -> Fusion:
         """Initialise from the held IMU and RTK samples once both exist (each referred to the
@@ -473,7 +476,7 @@ class PlanarEstimator:
         self._last["rtk"], self._last["imu"] = t_r, t_i
         self._history.clear()
         self._pending_imu = self._pending_rtk = None
-        return Fusion.RESET
+        return _RESET
 
     def _odometry_reading(self) -> float:
         """The encoder reading the state predicts now: ``s (x/R + phi) + b``."""
@@ -506,7 +509,7 @@ class PlanarEstimator:
         past = self._state_at(t_m)
         if past is None:
             self._mon["rtk"].ignored += 1
-            return Fusion.IGNORED
+            return _IGNORED
         xs = self._xs
         reading = self._odometry_reading()
         new_x = x_m + (xs[IX] - past[IX])
@@ -524,7 +527,7 @@ class PlanarEstimator:
         if self._calibrated:
             self._anchor_offset(reading)
         self._history.shift(delta)
-        return Fusion.RESET
+        return _RESET
 
     def _encoder_r(self, timing_sigma_rad: float, angle_only: bool) -> np.ndarray:
         """The encoder's R with the time stamp's share ``(rate x jitter)^2`` on the angle."""
@@ -542,7 +545,7 @@ class PlanarEstimator:
         age = max(0.0, (self._t if self._t is not None else t_m) - t_m)
         if age > p.imu_reset_max_age_s:
             self._mon["imu"].ignored += 1
-            return Fusion.IGNORED
+            return _IGNORED
         reading = self._odometry_reading()
         w = xs[IPHID] if rate is None else rate
         delta = [0.0] * STATE_DIM
@@ -564,7 +567,7 @@ class PlanarEstimator:
         self._timers["imu"].resets += 1
         self._history.shift(delta)
         self._anchor_offset(reading)
-        return Fusion.RESET
+        return _RESET
 
     def _reset_from_encoder(self, t_m: float, angle: float) -> Fusion:
         """Lockout reset: the offset re-anchored to the reading (referred to now), as at
@@ -573,9 +576,9 @@ class PlanarEstimator:
         past = self._state_at(t_m)
         if past is None:
             self._mon["encoder"].ignored += 1
-            return Fusion.IGNORED
+            return _IGNORED
         xs, p = self._xs, self.params
         s, r = p.encoder_sign, self._radius_m
         self._timers["encoder"].resets += 1
         self._anchor_offset(angle + s * ((xs[IX] - past[IX]) / r + xs[IPHI] - past[IPHI]))
-        return Fusion.RESET
+        return _RESET
