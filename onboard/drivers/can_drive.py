@@ -54,6 +54,8 @@ ERROR_BACKOFF_S = 0.1  # pause after a receive error, so a dead bus does not spi
 MAX_BUS_DELAY_S = 0.5  # a frame's bus timestamp older than this is not of this clock: ignored
 BUS_STAMP_TOLERANCE_S = 0.001  # a bus timestamp this far in the future is clock granularity
 _SET_INPUT_TORQUE = int(oc.CmdId.SET_INPUT_TORQUE)
+# read every snapshot: a 3.11 Enum member read from its class costs ~0.15 us
+_NO_FAULT, _BUS_OFF = DriveFault.NONE, BusState.BUS_OFF
 
 
 def open_can_bus(interface: str | None, channel: str | int | None,
@@ -390,7 +392,7 @@ class CanDriveClient:
         return node
 
     def _snapshot(self, n: _Node, now: float) -> DriveSnapshot:
-        cfg, faults = self.config, DriveFault.NONE
+        cfg, faults = self.config, _NO_FAULT
         if n.heartbeat_rx_time_s is None or now - n.heartbeat_rx_time_s > cfg.heartbeat_timeout_s:
             faults |= DriveFault.HEARTBEAT_TIMEOUT
         if n.encoder_rx_time_s is None or now - n.encoder_rx_time_s > cfg.encoder_timeout_s:
@@ -399,7 +401,7 @@ class CanDriveClient:
             faults |= DriveFault.AXIS_ERROR
         if not n.last_send_ok:
             faults |= DriveFault.SEND_FAILED
-        if self._health.state is BusState.BUS_OFF:
+        if self._health.state is _BUS_OFF:
             faults |= DriveFault.BUS_OFF
         found = bool(n.encoder_frames or n.heartbeat_frames or n.bus_frames)
         return DriveSnapshot(  # positional, in field order: keywords cost twice the tuple

@@ -153,16 +153,17 @@ class Failsafes:
         """The most severe failsafe due now, or None. ``gcs_silence_s`` is the wall time since
         the last GCS heartbeat (None: never heard one, which does not trigger)."""
         c = self.config
-        silent = health.drives_silent or (False,) * len(health.drives_found)
         brake = None
-        for node, (found, healthy, quiet) in enumerate(
-            zip(health.drives_found, health.drives_healthy, silent, strict=True)
-        ):
-            if not (found and healthy):
-                if found and quiet:  # only silent: brake with what is still known
-                    brake = brake or FailsafeEvent(Action.BRAKE, f"drive {node} lost")
-                else:
-                    return FailsafeEvent(Action.DISARM, f"drive {node} fault")
+        if not (all(health.drives_found) and all(health.drives_healthy)):  # else: every tick
+            silent = health.drives_silent or (False,) * len(health.drives_found)
+            for node, (found, healthy, quiet) in enumerate(
+                zip(health.drives_found, health.drives_healthy, silent, strict=True)
+            ):
+                if not (found and healthy):
+                    if found and quiet:  # only silent: brake with what is still known
+                        brake = brake or FailsafeEvent(Action.BRAKE, f"drive {node} lost")
+                    else:
+                        return FailsafeEvent(Action.DISARM, f"drive {node} fault")
         if health.estimator_diverged:
             return FailsafeEvent(Action.DISARM, "estimator diverged")
         if not (math.isfinite(speed_m_s) and math.isfinite(lean_rad)):

@@ -16,6 +16,7 @@ from onboard.drivers.drive_types import DriveSnapshot
 from onboard.protocols.odrive_can import AxisState
 
 log = logging.getLogger("spherepilot.vehicle")
+_CLOSED_LOOP = AxisState.CLOSED_LOOP_CONTROL  # every tick: a 3.11 Enum member costs ~0.15 us
 ARM_HEARTBEATS = 3  # heartbeats after an arm within which drive 0 must be in closed loop
 
 
@@ -36,7 +37,7 @@ class DriveAxisWatch:
 
     def keep_idle(self, drive: DriveSnapshot) -> None:
         """Disarmed: IDLE again to a drive whose new heartbeat says CLOSED_LOOP_CONTROL."""
-        if (drive.axis_state == AxisState.CLOSED_LOOP_CONTROL
+        if (drive.axis_state == _CLOSED_LOOP
                 and drive.heartbeat_frames != self._idle_heartbeat):
             self._idle_heartbeat = drive.heartbeat_frames
             self._drives.set_axis_state(self._node, AxisState.IDLE)
@@ -44,7 +45,7 @@ class DriveAxisWatch:
     def why_not_driving(self, drive: DriveSnapshot) -> str | None:
         """Armed: why the drive does not drive (a disarm reason), or None."""
         state = drive.axis_state
-        if state is None or state == AxisState.CLOSED_LOOP_CONTROL:
+        if state is None or state == _CLOSED_LOOP:
             self._closed_loop_seen = self._closed_loop_seen or state is not None
             return None
         if drive.heartbeat_frames - self._arm_heartbeat <= 0:

@@ -25,6 +25,9 @@ class Verdict(Enum):
     REGAINED = "regained"  # the drive is back: stay armed in HOLD
 
 
+_NONE = Verdict.NONE  # a 3.11 Enum member read from its class costs ~0.15 us (every tick)
+
+
 class DriveLossReaction:
     """Per-tick state of the reaction (``update`` once per tick while armed)."""
 
@@ -45,10 +48,10 @@ class DriveLossReaction:
     def update(self, t_s: float, lost: str | None, speed_m_s: float,
                config: SafetyConfig) -> Verdict:
         """``lost``: why a drive is lost now (None: every drive healthy)."""
+        if self.reason is None and lost is None:  # every tick of a normal run
+            return _NONE
         slow = math.isfinite(speed_m_s) and abs(speed_m_s) < config.brake_stop_m_s
         if self.reason is None:
-            if lost is None:
-                return Verdict.NONE
             self.reason, self.since_s, self._healthy_since = lost, t_s, None
             self.losses += 1
             # standing still, or no speed estimate to brake with: nothing better than a disarm

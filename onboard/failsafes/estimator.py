@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from onboard.control.base import Controller
 from onboard.control.registry import make_controller
@@ -53,9 +54,9 @@ EKF_FAILSAFE_PARAMS = (
 )  # fmt: skip
 
 
-@dataclass(frozen=True, slots=True)
-class RawSensors:
-    """The latest raw samples, mounting signs applied (NaN where none yet)."""
+class RawSensors(NamedTuple):
+    """The latest raw samples, mounting signs applied (NaN where none yet). A NamedTuple:
+    built every armed tick (a frozen dataclass costs twice as much)."""
 
     imu_t_s: float
     phi_rad: float

@@ -26,6 +26,7 @@ from onboard.failsafes.estimator import EstimatorFailsafe, RawSensors, ekf_fails
 from onboard.params import ParamStore
 
 log = logging.getLogger("spherepilot.vehicle")  # the vehicle's log, as before the move
+_NO_VERDICT = Verdict.NONE  # a 3.11 Enum member read from its class costs ~0.15 us
 
 
 class FailsafeReactions:
@@ -147,6 +148,8 @@ class FailsafeReactions:
         this tick's event was handled here."""
         lost = event.reason if event is not None and event.action is Action.BRAKE else None
         verdict = self._drive_loss.update(t_s, lost, speed, self.failsafes.config)
+        if verdict is _NO_VERDICT:  # every tick of a normal run
+            return lost is not None
         if verdict is Verdict.BRAKE:
             self._statustext(2, f"Failsafe: {lost}: braking in HOLD")
             if not in_hold:
