@@ -182,7 +182,7 @@ class Vehicle:
         self._telemetry.ticked()
         self.estimator.predict(t_s, self._torque_nm)
         drives = self.devices.drives
-        snaps = [drives.snapshot(n) for n in self.devices.nodes]  # once per tick, for all below
+        snaps = drives.snapshot_list(self.devices.nodes)  # once per tick, for all below
         self.snaps = snaps
         drive = self._long_axis(snaps)
         self._readout.read(t_s, drive or drives.snapshot(LONG_AXIS_NODE), self.devices.imu,

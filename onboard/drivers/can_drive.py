@@ -323,6 +323,14 @@ class CanDriveClient:
         with self._lock:
             return self._snapshot(self._node(node_id), self._time())
 
+    def snapshot_list(self, node_ids: tuple[int, ...]) -> list[DriveSnapshot]:
+        """Snapshots of ``node_ids``, in that order, taken at the same instant (the tick's:
+        one lock and one clock reading for all)."""
+        nodes = [self._node(n) for n in node_ids]
+        with self._lock:
+            now = self._time()
+            return [self._snapshot(node, now) for node in nodes]
+
     def snapshots(self) -> dict[int, DriveSnapshot]:
         """Snapshots of every configured node, taken at the same instant."""
         with self._cond:

@@ -31,6 +31,9 @@ class FakeDrives:
                                bus_current_a=0.5, axis_state=None, heartbeat_frames=0,
                                faults=DriveFault.NONE, late_frames=0)
 
+    def snapshot_list(self, nodes: tuple[int, ...]) -> list[SimpleNamespace]:
+        return [self.snapshot(n) for n in nodes]
+
     def bus_health(self) -> CanBusHealth:
         return CanBusHealth("fake", BusState.ACTIVE, 0, 0, None, None, None)
 

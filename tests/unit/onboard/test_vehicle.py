@@ -38,6 +38,9 @@ class FakeDrives:
                                bus_current_a=0.5, axis_state=self.axis_state,
                                heartbeat_frames=self.heartbeats, faults=faults, late_frames=0)
 
+    def snapshot_list(self, nodes: tuple[int, ...]) -> list[SimpleNamespace]:
+        return [self.snapshot(n) for n in nodes]
+
     def set_input_torque(self, node: int, torque: float) -> bool:
         self.commands.append(("torque", torque))
         return True
