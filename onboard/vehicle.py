@@ -119,8 +119,9 @@ class Vehicle:
         self._bus_poll_every = max(1, round(rate_hz / BUS_POLL_HZ))
         self._ticks = 0
         self.snaps: list[DriveSnapshot] = []  # this tick's drive snapshots, in node order
-        self._health_inputs: tuple[object, ...] = ()  # what the last VehicleHealth was built of
-        self._last_health: VehicleHealth | None = None
+        # the last VehicleHealth and what it was built of, in one attribute: the commands'
+        # threads (arm) build one too
+        self._last_health: tuple[tuple[object, ...], VehicleHealth] | None = None
         self._can_events = CanBusEvents()
         self.loop_healthy = True
         self._readout = SensorReadout(self.inputs, self.failures,
@@ -262,8 +263,9 @@ class Vehicle:
         quality = int(fix.gga.fix_quality) if fix is not None and fix.gga is not None else 0
         inputs = (*[(s.found, s.faults, s.axis_error) for s in snaps], est.ready, est.diverged,
                   est.inconsistent, quality, self.loop_healthy)
-        if inputs == self._health_inputs and self._last_health is not None:
-            return self._last_health
+        last = self._last_health
+        if last is not None and last[0] == inputs:
+            return last[1]
         faults = [int(s.faults) for s in snaps]
         health = VehicleHealth(  # positional, in field order
             tuple([s.found for s in snaps]), tuple([not f for f in faults]),
@@ -271,7 +273,7 @@ class Vehicle:
             est.inconsistent, quality, self.loop_healthy,
             tuple([bool(f) and not f & _NOT_SILENT_BITS for f in faults]),
         )  # fmt: skip
-        self._health_inputs, self._last_health = inputs, health
+        self._last_health = (inputs, health)
         return health
 
     def _raw_sensors(self) -> RawSensors:

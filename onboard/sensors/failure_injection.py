@@ -76,7 +76,7 @@ class FailureInjector:
             return f"there is one {unit.value} (instance 0 or 1, not {instance:g})"
         self._types[unit] = kind
         self._held.pop(unit, None)
-        self.active = any(kind != OK for kind in self._types.values())
+        self.active = any(k != OK for k in self._types.values())
         return None
 
     def describe(self, unit_code: float) -> str:
