@@ -154,7 +154,7 @@ PROFILED_PARTS = (
     ("estimator update_imu", "estimator", "update_imu"),
     ("estimator update_rtk", "estimator", "update_rtk"),
     ("estimator estimate()", "estimator", "_compute_estimate"),
-    ("drive snapshots", "drives", "snapshot"),
+    ("drive snapshots", "drives", "snapshot_list"),
     ("sensor readout (less the updates)", "readout", "read"),
     ("vehicle health", "vehicle", "_health"),
     ("mode update", "mode", "update"),
