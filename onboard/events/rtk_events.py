@@ -25,8 +25,11 @@ class RtkEvents:
                ) -> tuple[float, list[tuple[int, str]]]:
         """``shift_m``: the estimator's ``position_shift_m``. Returns the position jump since
         the last call (m, 0.0 if none) and the STATUSTEXTs (severity, text) to send."""
-        texts: list[tuple[int, str]] = []
         dx_m = shift_m - self._shift_m
+        if (dx_m == 0.0 and health.rtk_jump_resets == self._jump_resets
+                and (not health.initialised or health.rtk_ok == self._rtk_ok)):
+            return 0.0, []  # nothing changed: every tick but a few
+        texts: list[tuple[int, str]] = []
         self._shift_m = shift_m
         if dx_m != 0.0:
             kind = "jump" if health.rtk_jump_resets != self._jump_resets else "reacquired"
