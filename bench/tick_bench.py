@@ -155,14 +155,14 @@ PROFILED_PARTS = (
     ("estimator update_imu", "estimator", "update_imu"),
     ("estimator update_rtk", "estimator", "update_rtk"),
     ("estimator estimate()", "estimator", "_compute_estimate"),
-    ("drive snapshots", "drives", "snapshot"),
+    ("drive snapshots", "drives", "snapshot_list"),
     ("sensor readout (less the updates)", "readout", "read"),
     ("vehicle health", "vehicle", "_health"),
     ("mode update", "mode", "update"),
     ("controller step", "controller", "step"),
     ("torque frame (python-can send)", "drives", "set_input_torque"),
     ("log row", "vehicle", "log_row"),
-    ("telemetry snapshot", "vehicle", "_build_telemetry"),
+    ("telemetry snapshot", "vehicle", "_state"),
 )
 """``(part, owner, attribute)`` timed by :func:`profile_parts`; the readout's time is reported
 without the estimator updates it calls."""

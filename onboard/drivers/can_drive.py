@@ -53,6 +53,9 @@ MAX_FRAMES_PER_READ = 64  # read_ready() returns after this many (the loop must 
 ERROR_BACKOFF_S = 0.1  # pause after a receive error, so a dead bus does not spin
 MAX_BUS_DELAY_S = 0.5  # a frame's bus timestamp older than this is not of this clock: ignored
 BUS_STAMP_TOLERANCE_S = 0.001  # a bus timestamp this far in the future is clock granularity
+_SET_INPUT_TORQUE = int(oc.CmdId.SET_INPUT_TORQUE)
+# read every snapshot: a 3.11 Enum member read from its class costs ~0.15 us
+_NO_FAULT, _BUS_OFF = DriveFault.NONE, BusState.BUS_OFF
 
 
 def open_can_bus(interface: str | None, channel: str | int | None,
@@ -320,6 +323,14 @@ class CanDriveClient:
         with self._lock:
             return self._snapshot(self._node(node_id), self._time())
 
+    def snapshot_list(self, node_ids: tuple[int, ...]) -> list[DriveSnapshot]:
+        """Snapshots of ``node_ids``, in that order, taken at the same instant (the tick's:
+        one lock and one clock reading for all)."""
+        nodes = [self._node(n) for n in node_ids]
+        with self._lock:
+            now = self._time()
+            return [self._snapshot(node, now) for node in nodes]
+
     def snapshots(self) -> dict[int, DriveSnapshot]:
         """Snapshots of every configured node, taken at the same instant."""
         with self._cond:
@@ -389,7 +400,7 @@ class CanDriveClient:
         return node
 
     def _snapshot(self, n: _Node, now: float) -> DriveSnapshot:
-        cfg, faults = self.config, DriveFault.NONE
+        cfg, faults = self.config, _NO_FAULT
         if n.heartbeat_rx_time_s is None or now - n.heartbeat_rx_time_s > cfg.heartbeat_timeout_s:
             faults |= DriveFault.HEARTBEAT_TIMEOUT
         if n.encoder_rx_time_s is None or now - n.encoder_rx_time_s > cfg.encoder_timeout_s:
@@ -398,7 +409,7 @@ class CanDriveClient:
             faults |= DriveFault.AXIS_ERROR
         if not n.last_send_ok:
             faults |= DriveFault.SEND_FAILED
-        if self._health.state is BusState.BUS_OFF:
+        if self._health.state is _BUS_OFF:
             faults |= DriveFault.BUS_OFF
         found = bool(n.encoder_frames or n.heartbeat_frames or n.bus_frames)
         return DriveSnapshot(  # positional, in field order: keywords cost twice the tuple
@@ -431,7 +442,12 @@ class CanDriveClient:
             node.torque_commands += 1
             node.clamped += int(clamped != value)
             node.last_torque_nm = clamped
-        return self._send(node, oc.SetInputTorque(clamped))
+        # the frame ``_send(node, oc.SetInputTorque(clamped))`` builds, without the message
+        # object and encode's checks (the node is configured, the clamped torque finite): every
+        # tick. A new can.Message per frame: a bus may keep the one it was given.
+        return self._transmit(node, can.Message(
+            arbitration_id=node.node_id << 5 | _SET_INPUT_TORQUE,
+            data=oc.input_torque_data(clamped), is_extended_id=False))
 
     def set_axis_state(self, node_id: int, state: oc.AxisState | int) -> bool:
         """Send Set_Axis_State (e.g. ``AxisState.CLOSED_LOOP_CONTROL``, ``IDLE``)."""
