@@ -55,6 +55,7 @@ LONG_AXIS_NODE = 0
 # a lost, not failed, drive (bus-off included: it may come back; the drive-loss brake decides)
 _SILENT = DriveFault.ENCODER_TIMEOUT | DriveFault.HEARTBEAT_TIMEOUT | DriveFault.BUS_OFF
 _NOT_SILENT_BITS = ~int(_SILENT)  # int arithmetic: an IntFlag's ``&`` and ``~`` cost ~2 us each
+_BUS_OFF_BIT = int(DriveFault.BUS_OFF)
 TELEMETRY_HZ = 50.0
 BUS_POLL_HZ = 1.0  # Get_Bus_Voltage_Current requests (the battery in SYS_STATUS)
 
@@ -272,6 +273,7 @@ class Vehicle:
             tuple([s.axis_error or 0 for s in snaps]), est.ready, est.diverged,
             est.inconsistent, quality, self.loop_healthy,
             tuple([bool(f) and not f & _NOT_SILENT_BITS for f in faults]),
+            any(f & _BUS_OFF_BIT for f in faults),
         )  # fmt: skip
         self._last_health = (inputs, health)
         return health

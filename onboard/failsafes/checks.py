@@ -92,6 +92,8 @@ class VehicleHealth:
     loop_healthy: bool
     drives_silent: tuple[bool, ...] = ()
     """Per drive: unhealthy ONLY by a timeout (the drive may still take commands)."""
+    can_bus_off: bool = False
+    """The CAN controller is bus-off (DriveFault.BUS_OFF): no drive can be heard or judged."""
 
 
 class Action(Enum):
@@ -111,9 +113,13 @@ class FailsafeEvent:
 def prearm_failures(health: VehicleHealth, config: SafetyConfig) -> list[str]:
     """Every reason the vehicle may not arm now, as ArduPilot-style ``PreArm: ...`` texts."""
     failures = []
+    if health.can_bus_off:  # every drive looks silent through a dead bus: say the cause once
+        failures.append("PreArm: CAN bus off (check wiring, termination and bitrate)")
     for node, (found, healthy, errors) in enumerate(
         zip(health.drives_found, health.drives_healthy, health.drive_errors, strict=True)
     ):
+        if health.can_bus_off:
+            break
         if not found:
             failures.append(f"PreArm: drive {node} not responding")
         elif not healthy:

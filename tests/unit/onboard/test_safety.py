@@ -46,6 +46,12 @@ def test_given_problems_then_each_has_a_prearm_text() -> None:
     assert all(f.startswith("PreArm: ") for f in failures)
 
 
+def test_given_a_bus_off_then_the_prearm_text_names_the_bus_not_each_drive() -> None:
+    off = health(drives_healthy=(False, False), drives_silent=(True, True), can_bus_off=True)
+    assert prearm_failures(off, CONFIG) == [
+        "PreArm: CAN bus off (check wiring, termination and bitrate)"]
+
+
 def test_given_drive_timeout_then_disarm() -> None:
     event = Failsafes(CONFIG).evaluate(health(drives_healthy=(False, True)), 3.0, 0.0, 0.1, False)
     assert event is not None and event.action is Action.DISARM
