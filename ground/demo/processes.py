@@ -16,6 +16,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ground.commands.common import say
 from ground.errors import GcsError
@@ -51,17 +52,21 @@ def _alive(pid: int) -> bool:
         return True
 
 
-def _stop_process(proc: subprocess.Popen[bytes]) -> None:
+def stop_process(proc: subprocess.Popen[Any], timeout_s: float = STOP_WAIT_S,
+                 sig: int = signal.SIGTERM) -> int:
+    """Stop ``proc`` and reap it: ``sig`` if it still runs, ``timeout_s`` for it to exit, then
+    SIGKILL; its stdout pipe (if any) is closed. Returns its exit status."""
     if proc.poll() is None:
         with contextlib.suppress(ProcessLookupError):
-            proc.send_signal(signal.SIGTERM)
+            proc.send_signal(sig)
         try:
-            proc.wait(STOP_WAIT_S)
+            proc.wait(timeout_s)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
     if proc.stdout is not None:
         proc.stdout.close()
+    return int(proc.returncode)
 
 
 def _stop_pid(pid: int) -> None:
@@ -134,7 +139,7 @@ def demo_stack(workdir: Path, realtime: bool, seed: int = 0,
             raise
     finally:
         for proc in reversed(procs):
-            _stop_process(proc)
+            stop_process(proc)
         for pid in hub_pids:
             _stop_pid(pid)
         say("demo processes stopped")

@@ -25,6 +25,7 @@ import pytest
 from pymavlink import mavutil
 
 import sim_bridge
+from ground.demo import processes as demo_processes
 
 ROOT = Path(sim_bridge.__file__).resolve().parents[1]
 TEST_CAN_ENV = "SPHEREPILOT_TEST_CAN"
@@ -105,18 +106,9 @@ def serve_command(*args: str) -> list[str]:
 
 def stop_process(proc: subprocess.Popen[Any], timeout_s: float = 15.0,
                  sig: int = signal.SIGTERM) -> int:
-    """Stop ``proc`` and reap it: ``sig`` if it still runs, ``timeout_s`` for it to exit, then
-    SIGKILL; its stdout pipe (if any) is closed. Returns its exit status."""
-    if proc.poll() is None:
-        proc.send_signal(sig)
-        try:
-            proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    if proc.stdout is not None:
-        proc.stdout.close()
-    return int(proc.returncode)
+    """Stop and reap ``proc`` as the demo does (:func:`ground.demo.processes.stop_process`),
+    giving it the tests' 15 s (not the demo's 10 s) to exit before SIGKILL."""
+    return demo_processes.stop_process(proc, timeout_s, sig)
 
 
 def pid_alive(pid: int) -> bool:
