@@ -285,3 +285,37 @@ def test_given_the_page_then_live_fly_and_runs_work_in_chromium(page: Any,
     _shot(page, "fly-by-hand")
     print(f"\nweb browser test: {time.monotonic() - began:.1f} s, live plots "
           f"{rate_hz:.1f} updates/s during the experiment, screenshots in {SCREENSHOTS}")
+
+
+def test_given_a_script_that_loads_after_the_vehicle_meta_then_its_lists_still_fill(
+        chromium_path: str, tmp_path: Path, tools: Any) -> None:
+    # given the web station alone (no vehicle: /api/meta answers from the paper's definitions)
+    # and fly.js held back 1.5 s, so that the meta arrives before fly.js listens for it
+    from playwright.sync_api import sync_playwright
+
+    web = subprocess.Popen(
+        [sys.executable, "-m", "ground.cli", "--master", f"udpin:127.0.0.1:{_free_udp_port()}",
+         "web", "--port", "0", "--json", "--catalog", str(tmp_path / "runs.sqlite")],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+        env={**tools.env(), "XDG_DATA_HOME": str(tmp_path / "xdg")})
+    try:
+        assert web.stdout is not None
+        ready, _, _ = select.select([web.stdout], [], [], WEB_START_S)
+        url = str(json.loads(web.stdout.readline())["url"]) if ready else ""
+        assert url, "spherepilot-gcs web did not start"
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=chromium_path, headless=True,
+                                         args=["--no-sandbox", "--disable-gpu"])
+            try:
+                tab = browser.new_page()
+                tab.route("**/static/fly.js",
+                          lambda route: (time.sleep(1.5), route.continue_()))
+                tab.goto(url + "#fly")
+                # then the Fly page still lists the three experiments (it listed none before)
+                tab.wait_for_selector("#exp-select option[value='3']", state="attached",
+                                      timeout=30_000)
+                assert tab.evaluate("document.querySelectorAll('#exp-select option').length") == 3
+            finally:
+                browser.close()
+    finally:
+        tools.stop_process(web)

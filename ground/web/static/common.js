@@ -4,6 +4,13 @@
 const SP = (window.spherepilot = window.spherepilot || {});
 SP.csrf = document.querySelector('meta[name="csrf-token"]').content;
 
+// The vehicle's meta (/api/meta, fetched by live.js) for fn, now if it came already: a script
+// that loads after the answer (a slow page load) would otherwise miss the "sp-meta" event.
+SP.onMeta = function (fn) {
+  if (SP.meta) fn(SP.meta);
+  else document.addEventListener("sp-meta", (e) => fn(e.detail), { once: true });
+};
+
 SP.getJson = async function (url) {
   const r = await fetch(url, { credentials: "same-origin" });
   const doc = await r.json();

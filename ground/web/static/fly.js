@@ -41,8 +41,7 @@
     profile_toml: document.getElementById("profile-text").value,
     controller: document.getElementById("ctl-select").value || null }, e.target));
 
-  document.addEventListener("sp-meta", (e) => {
-    const meta = e.detail;
+  SP.onMeta((meta) => {
     const modes = document.getElementById("mode-select");
     meta.modes.forEach((m) => modes.appendChild(SP.el("option", { value: m, text: m })));
     modes.value = "GUIDED";
