@@ -5,8 +5,8 @@ Built by :mod:`onboard.service` (the composition root); receives its devices, es
 parameters and log. It composes and ticks: the sensor readout (:mod:`onboard.sensors`), the
 modes, the controller, the failsafes' reactions (:mod:`onboard.failsafes.reactions`) and, every
 telemetry tick, a :class:`~onboard.mavlink.vehicle_state.VehicleState` for the MAVLink side to
-encode. Commands come from the endpoint's threads and take ``_lock``, which the tick holds only
-for its decision phase.
+encode. Commands come from the endpoint's threads and take ``_lock``, which the tick holds
+throughout: a command acts between two ticks.
 """
 
 from __future__ import annotations
@@ -179,19 +179,22 @@ class Vehicle:
         return self._t_s
 
     def tick(self, t_s: float) -> None:
-        """One control period at vehicle time ``t_s``."""
-        self._t_s = t_s
-        self._telemetry.ticked()
-        self.estimator.predict(t_s, self._torque_nm)
-        drives = self.devices.drives
-        snaps = drives.snapshot_list(self.devices.nodes)  # once per tick, for all below
-        self.snaps = snaps
-        drive = self._long_axis(snaps)
-        self._readout.read(t_s, drive or drives.snapshot(LONG_AXIS_NODE), self.devices.imu,
-                           self.devices.rtk)
-        estimate = self.estimator.estimate()
-        health = self._health(snaps)
+        """One control period at vehicle time ``t_s``, ``_lock`` held throughout: a command
+        acts between two ticks, never inside one (it could land between the estimate and the
+        decision, so one arm between the same two ticks entered the mode on either tick's
+        state: two lockstep runs of one seed parted there)."""
         with self._lock:
+            self._t_s = t_s
+            self._telemetry.ticked()
+            self.estimator.predict(t_s, self._torque_nm)
+            drives = self.devices.drives
+            snaps = drives.snapshot_list(self.devices.nodes)  # once per tick, for all below
+            self.snaps = snaps
+            drive = self._long_axis(snaps)
+            self._readout.read(t_s, drive or drives.snapshot(LONG_AXIS_NODE), self.devices.imu,
+                               self.devices.rtk)
+            estimate = self.estimator.estimate()
+            health = self._health(snaps)
             if self._disarm_request is not None and self.armed:
                 self._statustext(2, f"Failsafe: {self._disarm_request}: disarming")
                 self._disarm(transitions.failsafe(self._disarm_request))
@@ -226,18 +229,18 @@ class Vehicle:
                     torque = 0.0
             if not self.armed and drive is not None:
                 self._axis.keep_idle(drive)
-        self._torque_nm = torque if math.isfinite(torque) else 0.0
-        self.devices.drives.set_input_torque(LONG_AXIS_NODE, self._torque_nm)
-        if self.log_row is not None:
-            self.log_row(t_s, self._torque_nm, self._reference, self._diagnostics)
-        self._ticks += 1
-        if self._ticks % self._telemetry_every == 0:
-            self._telemetry.publish(self._state(health, snaps))
-            for severity, text in self._can_events.update(drives.bus_health()):
-                self._statustext(severity, text)
-        if self._ticks % self._bus_poll_every == 0:
-            drives.request_bus_voltage(LONG_AXIS_NODE)
-            drives.poll_bus_state()
+            self._torque_nm = torque if math.isfinite(torque) else 0.0
+            self.devices.drives.set_input_torque(LONG_AXIS_NODE, self._torque_nm)
+            if self.log_row is not None:
+                self.log_row(t_s, self._torque_nm, self._reference, self._diagnostics)
+            self._ticks += 1
+            if self._ticks % self._telemetry_every == 0:
+                self._telemetry.publish(self._state(health, snaps))
+                for severity, text in self._can_events.update(drives.bus_health()):
+                    self._statustext(severity, text)
+            if self._ticks % self._bus_poll_every == 0:
+                drives.request_bus_voltage(LONG_AXIS_NODE)
+                drives.poll_bus_state()
 
     def _follow_rtk_events(self, health: EstimatorHealth) -> None:
         """A position reset moves the active mode's reference with the estimate; RTK resets,
