@@ -30,9 +30,10 @@ X_P99_M = 0.1
 CASES = {"baseline": "pid", "fractional": "fai-hsmc"}
 
 
-# alone: the estimate's p99 error moves with the machine's load although the clock is lockstep
-# (experiment 3, F-AIHSMC: xd p99 0.216 / 0.224 m/s > 0.2 beside two busy loops, load 6-7, with
-# the hub in a child process and in the simulator alike; within bounds at load 4)
+# alone: the estimate's p99 error moves from run to run (experiment 3, F-AIHSMC: xd p99 0.216 /
+# 0.224 m/s > 0.2 beside two busy loops, load 6-7; within bounds at load 4; 0.088-0.149 in 7 runs
+# at load 1-3, alone and loaded alike). Not the lockstep data path, which load does not change
+# (test_lockstep_determinism.py): the ground station's commands land at the wall clock's ticks
 pytestmark = pytest.mark.alone
 
 

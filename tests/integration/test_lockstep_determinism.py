@@ -13,7 +13,6 @@ does not: commands from a ground station land at whatever tick the wall clock sa
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -46,7 +45,6 @@ def lockstep_run(workdir: Path, busy_loops: int) -> dict[str, Any]:
     workdir.mkdir()
     params = workdir / "params.parm"
     params.write_text("LOG_DISARMED 1\n")
-    env = dict(os.environ)
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"],
                              stdin=subprocess.DEVNULL) for _ in range(busy_loops)]
     procs: list[subprocess.Popen[bytes]] = []
@@ -57,7 +55,7 @@ def lockstep_run(workdir: Path, busy_loops: int) -> dict[str, Any]:
                  "paper", "--seed", str(SEED), "--duration", str(RUN_S),
                  "--truth-log", str(workdir / "truth.splog"),
                  "--endpoints", str(workdir / "sim.json")],
-                stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL, env=env)
+                stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL)
         procs.append(serve)
         port = free_udp_port()
         _wait_for_file(workdir / "sim.json", serve)
@@ -66,7 +64,7 @@ def lockstep_run(workdir: Path, busy_loops: int) -> dict[str, Any]:
                 [sys.executable, "-m", "onboard", "run", "--sim-endpoints",
                  str(workdir / "sim.json"), "--mavlink", f"udpout:127.0.0.1:{port}",
                  "--params", str(params), "--log-dir", str(workdir / "logs")],
-                stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL, env=env)
+                stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL)
         procs.append(onboard)
         with Link.connect(LinkOptions(master=f"udpin:127.0.0.1:{port}",
                                       timeout_s=START_TIMEOUT_S)) as link:
