@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 from types import SimpleNamespace
 from typing import Any
 
@@ -116,6 +117,33 @@ def test_given_a_failing_controller_then_the_vehicle_disarms_instead_of_crashing
     vehicle.tick(0.002)
     assert not vehicle.armed
     assert "Disarmed: controller failed (ZeroDivisionError)" in texts  # the cause, named
+
+
+def test_given_a_command_during_a_tick_then_it_acts_after_the_tick() -> None:
+    # a command landing between a tick's estimate and its decision made that tick act on it or
+    # not by the wall clock: two lockstep runs of one seed entered the mode on different ticks
+    vehicle, drives, _ = make_vehicle()
+    in_tick, release = threading.Event(), threading.Event()
+    read_drives = drives.snapshot_list
+
+    def read_slowly(nodes: tuple[int, ...]) -> list[SimpleNamespace]:
+        in_tick.set()
+        release.wait(5.0)
+        return read_drives(nodes)
+
+    drives.snapshot_list = read_slowly  # type: ignore[method-assign]
+    ticking = threading.Thread(target=vehicle.tick, args=(0.002,))
+    ticking.start()
+    assert in_tick.wait(5.0)
+    outcomes: list[Any] = []
+    arming = threading.Thread(target=lambda: outcomes.append(vehicle.arm(True, force=True)))
+    arming.start()
+    arming.join(0.2)
+    assert arming.is_alive() and not vehicle.armed  # the tick in progress comes first
+    release.set()
+    ticking.join(5.0)
+    arming.join(5.0)
+    assert outcomes[0].result == ACCEPTED and vehicle.armed
 
 
 @pytest.mark.parametrize("speed", [50.0, math.nan, math.inf, -9.0])
