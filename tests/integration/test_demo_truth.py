@@ -31,9 +31,10 @@ CASES = {"baseline": "pid", "fractional": "fai-hsmc"}
 
 
 # alone: the estimate's p99 error moves from run to run (experiment 3, F-AIHSMC: xd p99 0.216 /
-# 0.224 m/s > 0.2 beside two busy loops, load 6-7; within bounds at load 4; 0.088-0.149 in 7 runs
-# at load 1-3, alone and loaded alike). Not the lockstep data path, which load does not change
-# (test_lockstep_determinism.py): the ground station's commands land at the wall clock's ticks
+# 0.224 m/s > 0.2 beside two busy loops, load 6-7; 0.056-0.210 in 9 runs on a quiet machine).
+# Not the load: the lockstep data path is the same under load (test_lockstep_determinism.py) and
+# two runs whose commands land on the same ticks are identical; the ground station's commands
+# land on the wall clock's ticks, and the error at the impacts is chaotic in them
 pytestmark = pytest.mark.alone
 
 
