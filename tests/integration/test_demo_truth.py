@@ -30,9 +30,11 @@ X_P99_M = 0.1
 CASES = {"baseline": "pid", "fractional": "fai-hsmc"}
 
 
-# alone: the estimate's p99 error moves with the machine's load although the clock is lockstep
-# (experiment 3, F-AIHSMC: xd p99 0.216 / 0.224 m/s > 0.2 beside two busy loops, load 6-7, with
-# the hub in a child process and in the simulator alike; within bounds at load 4)
+# alone: the estimate's p99 error moves from run to run (experiment 3, F-AIHSMC: xd p99 0.216 /
+# 0.224 m/s > 0.2 beside two busy loops, load 6-7; 0.056-0.210 in 9 runs on a quiet machine).
+# Not the load: the lockstep data path is the same under load (test_lockstep_determinism.py) and
+# two runs whose commands land on the same ticks are identical; the ground station's commands
+# land on the wall clock's ticks, and the error at the impacts is chaotic in them
 pytestmark = pytest.mark.alone
 
 
