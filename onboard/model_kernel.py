@@ -25,7 +25,6 @@ import numpy as np
 # ``w * w``, CPython calls libm's pow, and the two differ by an ulp for some ``w``
 
 
-
 def use_writable_cache_dir(environ: MutableMapping[str, str] = os.environ) -> None:
     """numba caches compiled kernels beside their source, else in the user's cache directory;
     where neither is writable (an installed wheel run by a service user without a home) it
