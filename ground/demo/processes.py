@@ -1,18 +1,17 @@
 """The demo's process start-up: the simulator (``python -m sim_bridge.cli serve --truth-log``)
 and the onboard service (``python -m onboard run``) started as PROCESSES on this machine (never
-imported), watched while the run goes, and stopped in a ``finally`` (their bus hub too)."""
+imported), watched while the run goes, and stopped in a ``finally`` (the vcan hub runs inside
+the simulator, so it stops with it)."""
 
 from __future__ import annotations
 
 import contextlib
 import json
-import os
 import select
 import signal
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,16 +41,6 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (FileNotFoundError, IndexError):
-        return False
-    except OSError:
-        return True
-
-
 def stop_process(proc: subprocess.Popen[Any], timeout_s: float = STOP_WAIT_S,
                  sig: int = signal.SIGTERM) -> int:
     """Stop ``proc`` and reap it: ``sig`` if it still runs, ``timeout_s`` for it to exit, then
@@ -69,20 +58,6 @@ def stop_process(proc: subprocess.Popen[Any], timeout_s: float = STOP_WAIT_S,
     return int(proc.returncode)
 
 
-def _stop_pid(pid: int) -> None:
-    """A process the simulator started for us (its bus hub), if it outlived the simulator."""
-    if not _alive(pid):
-        return
-    with contextlib.suppress(ProcessLookupError):
-        os.kill(pid, signal.SIGTERM)
-    deadline = time.monotonic() + STOP_WAIT_S
-    while _alive(pid) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    if _alive(pid):
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(pid, signal.SIGKILL)
-
-
 def _tail(path: Path, n: int = 600) -> str:
     try:
         return " | ".join(path.read_text(errors="replace")[-n:].splitlines())
@@ -97,7 +72,6 @@ def demo_stack(workdir: Path, realtime: bool, seed: int = 0,
     time when given) and the onboard service; yield the :class:`Stack`; stop everything (so
     both logs are closed when this exits)."""
     procs: list[subprocess.Popen[bytes]] = []
-    hub_pids: list[int] = []
     endpoints = workdir / "endpoints.json"
     truth_log = workdir / TRUTH_LOG
     try:
@@ -116,9 +90,7 @@ def demo_stack(workdir: Path, realtime: bool, seed: int = 0,
         line = serve.stdout.readline() if ready else b""
         if not line:
             raise StageError(f"the simulator did not start: {_tail(serve_err)}")
-        info = json.loads(line)
-        if isinstance(info, dict) and isinstance(info.get("hub_pid"), int):
-            hub_pids.append(int(info["hub_pid"]))
+        json.loads(line)  # the endpoints document: serve is up (its vcan hub runs inside it)
         say(f"simulator running (pid {serve.pid})")
         port = free_udp_port()
         onboard_err = workdir / "onboard.stderr"
@@ -140,6 +112,4 @@ def demo_stack(workdir: Path, realtime: bool, seed: int = 0,
     finally:
         for proc in reversed(procs):
             stop_process(proc)
-        for pid in hub_pids:
-            _stop_pid(pid)
         say("demo processes stopped")
