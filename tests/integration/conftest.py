@@ -173,10 +173,7 @@ def serve(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Callable[.
 
     yield start
     for s in started:
-        hub_pid = s.endpoints.get("hub_pid")
-        stop_process(s.proc, 10.0)
-        if isinstance(hub_pid, int) and pid_alive(hub_pid):
-            os.kill(hub_pid, signal.SIGKILL)
+        stop_process(s.proc, 10.0)  # the vcan hub runs inside serve: it stops with it
 
 
 @pytest.fixture

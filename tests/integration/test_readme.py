@@ -277,16 +277,6 @@ class Session:
         for bg in self.background.values():
             bg.stop()
         self.background.clear()
-        self._stop_hubs()
-
-    def _stop_hubs(self) -> None:
-        """The simulator's vcan hub child follows its parent; make sure it did."""
-        endpoints = self.work / "sim.json"
-        if endpoints.exists():
-            match = re.search(r'"hub_pid":\s*(\d+)', endpoints.read_text())
-            if match:
-                with contextlib.suppress(*GONE):
-                    os.kill(int(match.group(1)), signal.SIGKILL)
 
 
 @pytest.fixture(scope="module")
